@@ -1,0 +1,242 @@
+"""The in-memory scene: workpieces, background objects and joints, in mm, whatever the file's unit.
+
+A Scene is what ``load_model`` returns for IFC and USD alike. Everything in it is plain data
+(frozen dataclasses holding numpy arrays); no stage reaches back into the file.
+
+Frames (DESIGN.md): the joint frame ``T_world_joint`` is the designed gap frame at station s = 0:
+origin at the gap opening centre, z = g along the joint's length, y = n towards the fill side,
+x = n x g. The designed corners p1..p4 are (x, y) points in the section plane of that frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UnknownJointError
+from ..frames import make_pose
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A bounded value [lower, upper] (an IfcPropertyBoundedValue)."""
+
+    lower: float
+    upper: float
+
+    def contains(self, value: float) -> bool:
+        return self.lower <= value <= self.upper
+
+    @property
+    def half_width(self) -> float:
+        """The tightest symmetric limit, min(|lower|, |upper|)."""
+        return min(abs(self.lower), abs(self.upper))
+
+
+@dataclass(frozen=True)
+class ProcessTolerances:
+    """How far the tool may be from the actual joint (seed section 3.2, eq 3.2).
+
+    These gate the robot: a plan whose perception uncertainty exceeds them must not run.
+    position_mm and orientation_deg bound the tool-to-joint error; volume_pct the fill volume error.
+    """
+
+    position_mm: Bound
+    orientation_deg: Bound
+    volume_pct: Bound
+
+
+@dataclass(frozen=True)
+class ConstructionTolerances:
+    """How far the as-built joint may deviate from its design. A quality verdict, never a refusal.
+
+    gap_width_mm is the accepted range of the absolute gap width; position_mm and angle_deg bound
+    the deviation of the joint's position and direction from the design.
+    """
+
+    gap_width_mm: Bound
+    position_mm: Bound
+    angle_deg: Bound
+
+
+@dataclass(frozen=True)
+class ChainCheck:
+    """Whether the kinematic chain alone (no sensing) meets the process tolerances (eq 3.2)."""
+
+    position_sigma_mm: float
+    orientation_sigma_deg: float
+    coverage: float
+    meets_position: bool
+    meets_orientation: bool
+
+    @property
+    def sufficient(self) -> bool:
+        return self.meets_position and self.meets_orientation
+
+
+@dataclass(frozen=True)
+class Uncertainties:
+    """Expected 1-sigma uncertainties of the kinematic chain's links (seed eq 3.2).
+
+    robot_*: the robot's pose on site (world -> tool); placement_*: the workpiece's placement
+    (world -> workpiece); geometry_mm: the workpiece's own geometric deviation (workpiece -> point).
+    """
+
+    robot_position_mm: float = 20.0
+    robot_orientation_deg: float = 1.0
+    placement_position_mm: float = 10.0
+    placement_orientation_deg: float = 1.0
+    geometry_mm: float = 2.0
+
+    def kinematic_chain_check(
+        self, process: ProcessTolerances, lever_mm: float = 500.0, coverage: float = 2.0
+    ) -> ChainCheck:
+        """Propagate eq 3.2 with isotropic covariances and compare ``coverage`` sigma with the limits.
+
+        Sigma_tool + Sigma_wrkpc + J Sigma_point J^T: the orientation uncertainties of the robot and
+        the placement also move the point by ``lever_mm`` (the distance from the frame origin to the
+        point of interest) times their angle in radians; that is the Jacobian term.
+        """
+        rad = np.radians
+        pos_var = (
+            self.robot_position_mm**2
+            + self.placement_position_mm**2
+            + self.geometry_mm**2
+            + (lever_mm * rad(self.robot_orientation_deg)) ** 2
+            + (lever_mm * rad(self.placement_orientation_deg)) ** 2
+        )
+        ori_var = self.robot_orientation_deg**2 + self.placement_orientation_deg**2
+        ps, os_ = float(np.sqrt(pos_var)), float(np.sqrt(ori_var))
+        return ChainCheck(
+            position_sigma_mm=ps,
+            orientation_sigma_deg=os_,
+            coverage=coverage,
+            meets_position=coverage * ps <= process.position_mm.half_width,
+            meets_orientation=coverage * os_ <= process.orientation_deg.half_width,
+        )
+
+
+@dataclass(frozen=True)
+class Dispenser:
+    """The tool that deposits the filler: volumetric flowrate and nozzle geometry."""
+
+    flowrate_mm3_s: float
+    nozzle_outer_width_mm: float
+    orifice_area_mm2: float
+
+
+@dataclass(frozen=True, eq=False)
+class FillSpec:
+    """The embedded work plan of a joint (the IfcTask assigned to it).
+
+    work_type names the plan formulation ('caulking' first; welding, grouting follow).
+    T_gap_tool : (4, 4) float, mm, the tool frame in the gap frame (seed eqs 4.37-4.38).
+    """
+
+    work_type: str
+    profile: str
+    depth_to_width: float
+    material: str
+    specific_volume_mm3_g: float
+    dispenser: Dispenser
+    T_gap_tool: np.ndarray
+    sensor_step_mm: float
+    task_id: str = ""
+    task_name: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Workpiece:
+    """An object with geometry: a joint's workpiece or a background object.
+
+    T_world_object : (4, 4) float, mm, the element's placement.
+    vertices : (V, 3) float, mm, world frame. faces : (F, 3) int, triangle vertex indices.
+    """
+
+    id: str
+    name: str
+    type: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    T_world_object: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) min and max corner, mm, world."""
+        return np.vstack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+
+@dataclass(frozen=True, eq=False)
+class Joint:
+    """A designed joint between workpiece A (p1, p2) and workpiece B (p3, p4).
+
+    kind: 'butt' | 'tee' | 'lap'; preparation: 'square' | 'bevel' | 'flare' (seed Table 3.1).
+    corners : (4, 2) float, mm, p1..p4 as (x, y) in the joint frame's section plane, labelled so
+    that g x (p3 - p1) points to the fill side (+y).
+    T_world_joint : (4, 4) float, mm, the designed gap frame at s = 0; the joint runs along its +z
+    for length_mm.
+    """
+
+    id: str
+    name: str
+    kind: str
+    preparation: str
+    workpiece_a: str
+    workpiece_b: str
+    gap_width_mm: float
+    gap_depth_mm: float
+    corners: np.ndarray
+    length_mm: float
+    T_world_joint: np.ndarray
+    fill: FillSpec
+    process: ProcessTolerances
+    construction: ConstructionTolerances
+    uncertainty: Uncertainties = field(default_factory=Uncertainties)
+    fill_side: str = "+Y"
+
+    @property
+    def direction(self) -> np.ndarray:
+        """(3,) unit path tangent g, world."""
+        return self.T_world_joint[:3, 2].copy()
+
+    def frame_at(self, s_mm: float) -> np.ndarray:
+        """(4, 4) designed gap frame at station ``s_mm`` along the joint, world."""
+        return self.T_world_joint @ make_pose(t=[0.0, 0.0, float(s_mm)])
+
+    def corners_world(self, s_mm: float) -> np.ndarray:
+        """(4, 3) designed corners p1..p4 at station ``s_mm``, mm, world."""
+        c = np.column_stack([self.corners, np.zeros(4), np.ones(4)])
+        return (self.frame_at(s_mm) @ c.T).T[:, :3]
+
+
+@dataclass(eq=False)
+class Scene:
+    """Everything a model file holds that bimadapt uses, in mm.
+
+    objects: every element with geometry, by id (GlobalId in IFC, prim path in USD).
+    joints: the joints carrying bimadapt metadata, by id.
+    """
+
+    source: str
+    format: str
+    objects: dict[str, Workpiece]
+    joints: dict[str, Joint]
+    unit_to_mm: float = 1.0
+    schema: str = ""
+
+    def joint(self, joint_id: str) -> Joint:
+        """The joint named ``joint_id``; raises UnknownJointError listing the known ids."""
+        try:
+            return self.joints[joint_id]
+        except KeyError:
+            known = ", ".join(sorted(self.joints)) or "none"
+            raise UnknownJointError(f"{self.source}: unknown joint '{joint_id}' (joints: {known})") from None
+
+    def workpieces(self, joint: Joint) -> tuple[Workpiece, Workpiece]:
+        """Workpieces A and B of ``joint``."""
+        return self.objects[joint.workpiece_a], self.objects[joint.workpiece_b]
+
+    def others(self, joint: Joint) -> list[Workpiece]:
+        """Every object that is not one of ``joint``'s workpieces (background, other elements)."""
+        return [o for k, o in sorted(self.objects.items()) if k not in (joint.workpiece_a, joint.workpiece_b)]

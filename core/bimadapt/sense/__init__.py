@@ -1,0 +1,1 @@
+"""Workpiece sensing: profiler models, simulation, as-built generators, collection plans, scan files."""
