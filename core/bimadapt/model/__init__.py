@@ -1,1 +1,37 @@
 """BIM models: the Scene, the embedded metadata schema, IFC and USD adapters, the robot cell."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import ModelFileError
+from .scene import Scene
+
+IFC_SUFFIXES = (".ifc",)
+USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+
+
+def model_format(path) -> str:
+    """'ifc' or 'usd' from the file's suffix and first bytes; ModelFileError otherwise."""
+    p = Path(path)
+    if not p.is_file():
+        raise ModelFileError(f"{path}: no such file")
+    suffix = p.suffix.lower()
+    with open(p, "rb") as fh:
+        head = fh.read(64)
+    if suffix in IFC_SUFFIXES or head.lstrip().startswith(b"ISO-10303-21"):
+        return "ifc"
+    if suffix in USD_SUFFIXES or head.startswith((b"#usda", b"PXR-USDC", b"PK")):
+        return "usd"
+    raise ModelFileError(f"{path}: not an IFC or USD model (suffix '{suffix}')")
+
+
+def load_model(path) -> Scene:
+    """Load an IFC or USD joint model as one in-memory Scene, lengths in mm whatever the file's unit."""
+    if model_format(path) == "ifc":
+        from .ifc import read_ifc
+
+        return read_ifc(path)
+    from .usd import read_usd
+
+    return read_usd(path)

@@ -1,0 +1,103 @@
+"""The ``bimadapt`` command line. A translator over the public API: no logic lives here.
+
+Exit codes: 0 done; 1 ran but refused (e.g. tolerances violated, a model that fails validation);
+2 bad input (the one-line error names the file, element or property); 3 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_REFUSED, BimAdaptError
+
+EXIT_INTERNAL = 3
+
+
+def _cmd_validate(args) -> int:
+    from .model.validate import validate_model
+
+    worst = EXIT_OK
+    for path in args.models:
+        verdict = validate_model(path)
+        print("\n".join(verdict.lines()))
+        if not verdict.passed:
+            worst = EXIT_REFUSED
+    return worst
+
+
+def _cmd_joints(args) -> int:
+    from .model import load_model
+
+    scene = load_model(args.model)
+    rows = []
+    for jid, j in sorted(scene.joints.items(), key=lambda kv: kv[1].name):
+        a, b = scene.workpieces(j)
+        rows.append({
+            "id": jid, "name": j.name, "kind": j.kind, "preparation": j.preparation,
+            "gap_width_mm": j.gap_width_mm, "gap_depth_mm": j.gap_depth_mm, "length_mm": j.length_mm,
+            "workpiece_a": {"id": a.id, "name": a.name}, "workpiece_b": {"id": b.id, "name": b.name},
+            "work_type": j.fill.work_type,
+        })
+    if args.json:
+        print(json.dumps({"model": str(args.model), "joints": rows}, indent=2))
+        return EXIT_OK
+    print(f"{args.model}: {len(rows)} joint(s)")
+    for r in rows:
+        print(f"  {r['id']}  {r['name']}  {r['kind']}/{r['preparation']}  gap {r['gap_width_mm']:g} x "
+              f"{r['gap_depth_mm']:g} mm, {r['length_mm']:g} mm long, {r['work_type']}")
+        print(f"      A: {r['workpiece_a']['name']} ({r['workpiece_a']['id']})   "
+              f"B: {r['workpiece_b']['name']} ({r['workpiece_b']['id']})")
+    return EXIT_OK
+
+
+def _cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    summary = run_demo(out_dir=Path(args.out), model=args.model, joint_id=args.joint)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print("\n".join(summary["lines"]))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="bimadapt", description="BIM-driven adaptive joint work for construction robots.")
+    p.add_argument("--version", action="version", version=f"bimadapt {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    v = sub.add_parser("validate", help="validate models (express rules, IDS, USD validation, bimadapt metadata)")
+    v.add_argument("models", nargs="+", metavar="MODEL")
+    v.set_defaults(func=_cmd_validate)
+
+    j = sub.add_parser("joints", help="list a model's joints with ids, kinds and workpieces")
+    j.add_argument("model", metavar="MODEL")
+    j.add_argument("--json", action="store_true", help="machine-readable output")
+    j.set_defaults(func=_cmd_joints)
+
+    d = sub.add_parser("demo", help="the main job on the shipped sample")
+    d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    d.add_argument("--model", default=None, help="model (default: the shipped specimen)")
+    d.add_argument("--joint", default=None, help="joint id (default: the model's first joint)")
+    d.add_argument("--json", action="store_true", help="machine-readable summary")
+    d.set_defaults(func=_cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except BimAdaptError as exc:
+        print(f"bimadapt: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:  # pragma: no cover
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

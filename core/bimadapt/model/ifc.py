@@ -1,0 +1,631 @@
+"""IFC adapter: read a joint model into a Scene (any IFC2X3/IFC4/IFC4X3 file, any unit), and write
+joint models with embedded metadata (the samples, or a user's model authored from data).
+
+Reading converts lengths to mm and plane angles to degrees once, using the project's units; the
+geometry of every element with a Body is tessellated by IfcOpenShell's geometry kernel, whatever
+its representation (extrusions, B-reps, tessellations, mapped items).
+
+Example::
+
+    from bimadapt.model.ifc import read_ifc
+    scene = read_ifc("ifc_samples/specimen_butt_joint.ifc")
+    joint = next(iter(scene.joints.values()))
+    print(joint.kind, joint.gap_width_mm, scene.workpieces(joint)[0].name)
+"""
+
+from __future__ import annotations
+
+import math
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import atomic_path
+from ..errors import GeometryError, MetadataError, ModelFileError
+from ..frames import euler_xyz_to_matrix, is_rigid, make_pose
+from . import schema as S
+from .scene import (
+    Bound,
+    ConstructionTolerances,
+    Dispenser,
+    FillSpec,
+    Joint,
+    ProcessTolerances,
+    Scene,
+    Uncertainties,
+    Workpiece,
+)
+
+# The arc chord error of the tessellation, mm: far below any sensor's resolution.
+CHORD_ERROR_MM = 0.005
+
+_GEOMETRY_SKIP = ("IfcOpeningElement", "IfcVirtualElement", "IfcAnnotation", "IfcSpace", "IfcSpatialElement")
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+# ---------------------------------------------------------------------------------------------
+
+def open_ifc(path):
+    """Open an IFC file or raise ModelFileError naming it."""
+    import ifcopenshell
+
+    p = Path(path)
+    if not p.is_file():
+        raise ModelFileError(f"{path}: no such file")
+    with open(p, "rb") as fh:
+        head = fh.read(64)
+    if not head.lstrip().startswith(b"ISO-10303-21"):
+        raise ModelFileError(f"{path}: not an IFC file (no ISO-10303-21 header)")
+    with open(p, "rb") as fh:
+        fh.seek(max(0, p.stat().st_size - 256))
+        tail = fh.read()
+    if b"END-ISO-10303-21" not in tail:
+        raise ModelFileError(f"{path}: broken IFC (truncated: no END-ISO-10303-21 trailer)")
+    try:
+        return ifcopenshell.open(str(p))
+    except Exception as exc:  # ifcopenshell raises several types for broken files
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelFileError(f"{path}: broken IFC ({msg})") from None
+
+
+def length_scale_to_mm(f) -> float:
+    """Millimetres per project length unit."""
+    import ifcopenshell.util.unit as uu
+
+    return float(uu.calculate_unit_scale(f)) * 1000.0
+
+
+def angle_scale_to_deg(f) -> float:
+    """Degrees per project plane angle unit (IFC's default is the radian)."""
+    for assignment in f.by_type("IfcUnitAssignment"):
+        for unit in assignment.Units:
+            if getattr(unit, "UnitType", None) != "PLANEANGLEUNIT":
+                continue
+            if unit.is_a("IfcSIUnit"):
+                return math.degrees(1.0)
+            if unit.is_a("IfcConversionBasedUnit"):
+                factor = unit.ConversionFactor
+                value = factor.ValueComponent.wrappedValue
+                base = factor.UnitComponent
+                base_deg = math.degrees(1.0) if base.is_a("IfcSIUnit") else 1.0
+                return float(value) * base_deg
+    return math.degrees(1.0)
+
+
+def _psets_of(obj) -> dict:
+    """{pset name: {property name: IfcProperty entity}} for an object or task."""
+    out = {}
+    for rel in getattr(obj, "IsDefinedBy", None) or ():
+        if not rel.is_a("IfcRelDefinesByProperties"):
+            continue
+        pdef = rel.RelatingPropertyDefinition
+        if pdef.is_a("IfcPropertySet"):
+            out[pdef.Name] = {p.Name: p for p in pdef.HasProperties or ()}
+    return out
+
+
+class _Reader:
+    """Reads the embedded metadata of one element, converting units, naming what is wrong."""
+
+    def __init__(self, path, psets, label, mm, deg):
+        self.path, self.psets, self.label, self.mm, self.deg = path, psets, label, mm, deg
+
+    def _where(self, p: S.Prop) -> str:
+        return f"{self.path}: {self.label}: {p.pset}.{p.name}"
+
+    def _scale(self, p: S.Prop) -> float:
+        return {"length": self.mm, "angle": self.deg}.get(p.quantity, 1.0)
+
+    def _value(self, p: S.Prop, v):
+        if v is None:
+            raise MetadataError(f"{self._where(p)}: empty value")
+        if not v.is_a(p.ifc_type):
+            raise MetadataError(f"{self._where(p)}: expected {p.ifc_type}, got {v.is_a()}")
+        raw = v.wrappedValue
+        if p.quantity == "text":
+            if not isinstance(raw, str) or not raw:
+                raise MetadataError(f"{self._where(p)}: expected a non-empty label")
+            if p.enum and raw not in p.enum:
+                raise MetadataError(f"{self._where(p)}: '{raw}' is not one of {', '.join(p.enum)}")
+            return raw
+        val = float(raw) * self._scale(p)
+        if not math.isfinite(val):
+            raise MetadataError(f"{self._where(p)}: not a finite number")
+        return val
+
+    def get(self, pset: str, name: str):
+        p = S.prop(pset, name)
+        props = self.psets.get(pset)
+        entity = None if props is None else props.get(name)
+        if entity is None:
+            if p.required and S.PSETS[pset].required:
+                what = f"missing property set {pset}" if props is None else "missing property"
+                raise MetadataError(f"{self._where(p)}: {what}")
+            return p.default
+        if p.kind in ("single", "enum"):
+            if not entity.is_a("IfcPropertySingleValue"):
+                raise MetadataError(f"{self._where(p)}: expected IfcPropertySingleValue, got {entity.is_a()}")
+            return self._value(p, entity.NominalValue)
+        if p.kind == "bounded":
+            if not entity.is_a("IfcPropertyBoundedValue"):
+                raise MetadataError(f"{self._where(p)}: expected IfcPropertyBoundedValue, got {entity.is_a()}")
+            lo, hi = self._value(p, entity.LowerBoundValue), self._value(p, entity.UpperBoundValue)
+            if lo > hi:
+                raise MetadataError(f"{self._where(p)}: lower bound {lo:g} exceeds upper bound {hi:g}")
+            return Bound(lo, hi)
+        if not entity.is_a("IfcPropertyListValue"):
+            raise MetadataError(f"{self._where(p)}: expected IfcPropertyListValue, got {entity.is_a()}")
+        values = entity.ListValues or ()
+        if len(values) != p.size:
+            raise MetadataError(f"{self._where(p)}: expected {p.size} values, got {len(values)}")
+        return tuple(self._value(p, v) for v in values)
+
+
+def _placement_mm(element, mm: float) -> np.ndarray:
+    import ifcopenshell.util.placement as up
+
+    if element.ObjectPlacement is None:
+        return np.eye(4)
+    T = np.array(up.get_local_placement(element.ObjectPlacement), dtype=np.float64)
+    T[:3, 3] *= mm
+    return T
+
+
+def _element_label(e) -> str:
+    name = f" '{e.Name}'" if getattr(e, "Name", None) else ""
+    return f"{e.is_a()} {e.GlobalId}{name}"
+
+
+def _tessellate(f, path, elements, mm) -> dict:
+    """{GlobalId: (vertices (V,3) mm world, faces (F,3))} for elements with a Body."""
+    import multiprocessing
+
+    import ifcopenshell.geom as geom
+
+    if not elements:
+        return {}
+    settings = geom.settings()
+    settings.set("use-world-coords", True)
+    settings.set("mesher-linear-deflection", CHORD_ERROR_MM / 1000.0)
+    settings.set("mesher-angular-deflection", 0.1)
+    settings.set("weld-vertices", True)
+    try:
+        settings.set("context-identifiers", ["Body"])
+    except Exception:  # pragma: no cover - older kernels
+        pass
+    out = {}
+    it = geom.iterator(settings, f, max(1, min(2, multiprocessing.cpu_count())), include=elements)
+    if it.initialize():
+        while True:
+            shape = it.get()
+            g = shape.geometry
+            v = np.asarray(g.verts, dtype=np.float64).reshape(-1, 3) * 1000.0  # kernel output is metres
+            tri = np.asarray(g.faces, dtype=np.int64).reshape(-1, 3)
+            out[shape.guid] = (v, tri)
+            if not it.next():
+                break
+    return out
+
+
+def read_ifc(path) -> Scene:
+    """Load an IFC joint model as a Scene in mm (see module docstring)."""
+    f = open_ifc(path)
+    mm, deg = length_scale_to_mm(f), angle_scale_to_deg(f)
+    joints_el = [e for e in f.by_type("IfcElement") if S.PSETS[S.PREFIX + "Joint"].name in _psets_of(e)]
+
+    geometric = [
+        e for e in f.by_type("IfcElement")
+        if e.Representation is not None and not any(e.is_a(c) for c in _GEOMETRY_SKIP) and e not in joints_el
+        and any(r.RepresentationIdentifier in ("Body", None) for r in e.Representation.Representations)
+    ]
+    meshes = _tessellate(f, path, geometric, mm)
+    objects = {}
+    for e in geometric:
+        if e.GlobalId not in meshes:
+            continue
+        v, tri = meshes[e.GlobalId]
+        if len(tri) == 0:
+            continue
+        objects[e.GlobalId] = Workpiece(
+            id=e.GlobalId, name=e.Name or e.GlobalId, type=e.is_a(), vertices=v, faces=tri,
+            T_world_object=_placement_mm(e, mm),
+        )
+
+    joints = {}
+    for e in joints_el:
+        joints[e.GlobalId] = _read_joint(f, path, e, objects, mm, deg)
+    return Scene(source=str(path), format="ifc", objects=objects, joints=joints, unit_to_mm=mm, schema=f.schema)
+
+
+def _read_joint(f, path, e, objects, mm, deg) -> Joint:
+    label = _element_label(e)
+    rd = _Reader(path, _psets_of(e), f"joint {label}", mm, deg)
+    J, P, C, U, F = (S.PREFIX + n for n in ("Joint", "ProcessTolerances", "ConstructionTolerances", "Uncertainty", "FillTask"))
+
+    rels = [r for r in getattr(e, "IsConnectionRealization", None) or () if r.is_a("IfcRelConnectsWithRealizingElements")]
+    if len(rels) != 1:
+        raise MetadataError(
+            f"{path}: joint {label}: expected one IfcRelConnectsWithRealizingElements naming its two workpieces, found {len(rels)}"
+        )
+    a, b = rels[0].RelatingElement, rels[0].RelatedElement
+    for role, w in (("A", a), ("B", b)):
+        if w.GlobalId not in objects:
+            raise GeometryError(f"{path}: workpiece {role} {_element_label(w)} of joint {e.GlobalId} has no Body geometry")
+
+    tasks = [
+        o for rel in getattr(e, "ReferencedBy", None) or () if rel.is_a("IfcRelAssignsToProduct")
+        for o in rel.RelatedObjects if o.is_a("IfcTask")
+    ]
+    fill_tasks = [t for t in tasks if S.PREFIX + "FillTask" in _psets_of(t)]
+    if not fill_tasks:
+        raise MetadataError(f"{path}: joint {label}: no IfcTask with {F} assigned to it (IfcRelAssignsToProduct)")
+    task = fill_tasks[0]
+    tr = _Reader(path, _psets_of(task), f"task {_element_label(task)} of joint {e.GlobalId}", mm, deg)
+
+    corners = np.array([rd.get(J, f"CornerP{i}") for i in range(1, 5)], dtype=np.float64)
+    T = _placement_mm(e, mm)
+    fill_side = rd.get(J, "FillSide")
+    corners, T = orient_to_fill_side(corners, T, fill_side)
+    t = tr.get(F, "ToolToGapTranslation")
+    r = tr.get(F, "ToolToGapRotation")
+    fill = FillSpec(
+        work_type=tr.get(F, "WorkType"),
+        profile=tr.get(F, "FillProfile"),
+        depth_to_width=tr.get(F, "DepthToWidthRatio"),
+        material=tr.get(F, "FillerMaterial"),
+        specific_volume_mm3_g=tr.get(F, "SpecificVolume"),
+        dispenser=Dispenser(
+            flowrate_mm3_s=tr.get(F, "FlowRate"),
+            nozzle_outer_width_mm=tr.get(F, "NozzleOuterWidth"),
+            orifice_area_mm2=tr.get(F, "NozzleOrificeArea"),
+        ),
+        T_gap_tool=make_pose(euler_xyz_to_matrix(*r), t),
+        sensor_step_mm=tr.get(F, "SensorStep"),
+        task_id=task.GlobalId,
+        task_name=task.Name or "",
+    )
+    joint = Joint(
+        id=e.GlobalId, name=e.Name or e.GlobalId,
+        kind=rd.get(J, "JointKind"), preparation=rd.get(J, "EdgePreparation"),
+        workpiece_a=a.GlobalId, workpiece_b=b.GlobalId,
+        gap_width_mm=rd.get(J, "GapWidth"), gap_depth_mm=rd.get(J, "GapDepth"),
+        corners=corners, length_mm=rd.get(J, "JointLength"), T_world_joint=T, fill=fill,
+        process=ProcessTolerances(rd.get(P, "Position"), rd.get(P, "Orientation"), rd.get(P, "FillVolume")),
+        construction=ConstructionTolerances(rd.get(C, "GapWidth"), rd.get(C, "Position"), rd.get(C, "Angle")),
+        uncertainty=Uncertainties(
+            robot_position_mm=rd.get(U, "RobotPosition"), robot_orientation_deg=rd.get(U, "RobotOrientation"),
+            placement_position_mm=rd.get(U, "PlacementPosition"),
+            placement_orientation_deg=rd.get(U, "PlacementOrientation"),
+            geometry_mm=rd.get(U, "WorkpieceGeometry"),
+        ),
+        fill_side=fill_side,
+    )
+    check_joint(joint, f"{path}: joint {label}")
+    return joint
+
+
+def orient_to_fill_side(corners, T, fill_side):
+    """Turn a '-Y' joint frame 180 deg about its z so that y points to the fill side.
+
+    The corners' (x, y) flip sign with the frame, and A/B keep their corners: g x (p3 - p1) then
+    points to +y in the new frame exactly when it pointed to -y in the old one.
+    """
+    if fill_side == "+Y":
+        return corners, T
+    flip = make_pose(np.diag([-1.0, -1.0, 1.0]))
+    return -corners, T @ flip
+
+
+def check_joint(joint: Joint, where: str) -> None:
+    """Semantic checks that the types alone cannot express; raise MetadataError naming ``where``."""
+    J = S.PREFIX + "Joint"
+    if not is_rigid(joint.T_world_joint, 1e-5):
+        raise MetadataError(f"{where}: placement is not a rigid frame")
+    p1, p2, p3, p4 = joint.corners
+    t = p3 - p1
+    if np.linalg.norm(t) <= 0:
+        raise MetadataError(f"{where}: {J}.CornerP1 and CornerP3 coincide")
+    # g = +z in the joint frame: g x t = (-t_y, t_x); it must point to +y (the fill side).
+    if t[0] <= 0:
+        raise MetadataError(
+            f"{where}: {J}.CornerP1/CornerP3: g x (p3 - p1) must point to the fill side (+y): p3 must lie at larger x than p1"
+        )
+    if p2[1] >= p1[1] or p4[1] >= p3[1]:
+        raise MetadataError(f"{where}: {J}.CornerP2/CornerP4 must lie below p1/p3 (away from the fill side)")
+    if joint.length_mm <= 0:
+        raise MetadataError(f"{where}: {J}.JointLength must be positive")
+
+
+# ---------------------------------------------------------------------------------------------
+# writing
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class ElementDesign:
+    """An element to write: a closed profile extruded along the local +z of ``T_world_object``.
+
+    profile: ordered closed boundary as ("line", p0, p1) and ("arc", p0, pmid, p1) tuples of (x, y) mm
+    in the element's local x-y plane. Or give ``mesh`` = (vertices (V,3) mm local, faces (F,3)) for a
+    tessellated body.
+    """
+
+    key: str
+    name: str
+    ifc_class: str
+    T_world_object: np.ndarray
+    profile: tuple = ()
+    extrusion_mm: float = 0.0
+    mesh: tuple | None = None
+    predefined_type: str | None = None
+    object_type: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class JointDesign:
+    """A joint to write: its Joint data (T_world_joint, corners, metadata) and the keys of A and B."""
+
+    key: str
+    joint: Joint
+    workpiece_a: str
+    workpiece_b: str
+    ifc_class: str = "IfcBuildingElementProxy"
+
+
+def deterministic_guid(namespace: str, key: str) -> str:
+    """A stable IFC GlobalId for ``key`` (uuid5), so that regeneration is byte-identical."""
+    import ifcopenshell.guid
+
+    return ifcopenshell.guid.compress(uuid.uuid5(uuid.NAMESPACE_URL, f"bimadapt:{namespace}:{key}").hex)
+
+
+class _Writer:
+    def __init__(self, name, schema, length_unit, stamp):
+        import ifcopenshell
+        import ifcopenshell.api.context
+        import ifcopenshell.api.project
+        import ifcopenshell.api.root
+        import ifcopenshell.api.unit
+
+        self.api = ifcopenshell.api
+        self.name = name
+        self.f = f = ifcopenshell.api.project.create_file(version=schema)
+        self.counter = 0
+        self.assigned = set()
+        self.scale = {"MILLIMETRE": 1.0, "METRE": 1000.0}[length_unit]  # mm per unit
+        self.project = self.create("IfcProject", name)
+        length = self.api.unit.add_si_unit(f, unit_type="LENGTHUNIT", prefix="MILLI" if length_unit == "MILLIMETRE" else None)
+        area = self.api.unit.add_si_unit(f, unit_type="AREAUNIT", prefix="MILLI" if length_unit == "MILLIMETRE" else None)
+        volume = self.api.unit.add_si_unit(f, unit_type="VOLUMEUNIT", prefix="MILLI" if length_unit == "MILLIMETRE" else None)
+        angle = self.api.unit.add_conversion_based_unit(f, name="degree")
+        self.api.unit.assign_unit(f, units=[length, area, volume, angle])
+        model = self.api.context.add_context(f, context_type="Model")
+        self.body = self.api.context.add_context(
+            f, context_type="Model", context_identifier="Body", target_view="MODEL_VIEW", parent=model
+        )
+        self.axis = self.api.context.add_context(
+            f, context_type="Model", context_identifier="Axis", target_view="GRAPH_VIEW", parent=model
+        )
+        site = self.create("IfcSite", "Site")
+        building = self.create("IfcBuilding", "Building")
+        self.storey = self.create("IfcBuildingStorey", "Level 0")
+        import ifcopenshell.api.aggregate
+
+        self.api.aggregate.assign_object(f, products=[site], relating_object=self.project)
+        self.api.aggregate.assign_object(f, products=[building], relating_object=site)
+        self.api.aggregate.assign_object(f, products=[self.storey], relating_object=building)
+        for s in (site, building, self.storey):
+            self.place(s, np.eye(4))
+        f.header.file_name.name = f"{name}.ifc"
+        f.header.file_name.time_stamp = stamp
+        f.header.file_name.author = ("bimadapt",)
+        f.header.file_name.organization = ("bimadapt",)
+
+    def guid(self, key):
+        g = deterministic_guid(self.name, key)
+        self.assigned.add(g)
+        return g
+
+    def fix_guids(self):
+        """Give the entities that ifcopenshell.api created (with random GlobalIds) stable ones."""
+        for e in self.f.by_type("IfcRoot"):
+            if e.GlobalId not in self.assigned:
+                e.GlobalId = self.guid(f"{e.is_a()}#{e.id()}")
+
+    def create(self, ifc_class, name, key=None, predefined_type=None):
+        self.counter += 1
+        e = self.api.root.create_entity(self.f, ifc_class=ifc_class, name=name, predefined_type=predefined_type)
+        e.GlobalId = self.guid(key or f"{ifc_class}:{name}:{self.counter}")
+        return e
+
+    def place(self, product, T_mm):
+        T = np.array(T_mm, dtype=np.float64)
+        T[:3, 3] /= self.scale
+        self.api.geometry.edit_object_placement(self.f, product=product, matrix=T, is_si=False)
+
+    def u(self, mm):
+        return float(mm) / self.scale
+
+    def profile_solid(self, profile, depth_mm):
+        f = self.f
+        points, segments = [], []
+
+        def index(p):
+            q = (round(self.u(p[0]), 9), round(self.u(p[1]), 9))
+            if points and points[-1] == q:
+                return len(points)
+            points.append(q)
+            return len(points)
+
+        first = None
+        for seg in profile:
+            kind, *pts = seg
+            ids = []
+            for k, p in enumerate(pts):
+                if k == 0 and points:
+                    ids.append(len(points))  # shares the previous end point
+                    continue
+                ids.append(index(p))
+            if first is None:
+                first = ids[0]
+            if kind == "line":
+                segments.append(("line", ids))
+            elif kind == "arc":
+                segments.append(("arc", ids))
+            else:
+                raise ValueError(f"profile segment kind must be 'line' or 'arc', not {kind!r}")
+        # close: the last point equals the first
+        if points[-1] == points[0]:
+            points.pop()
+            last_kind, last_ids = segments[-1]
+            segments[-1] = (last_kind, last_ids[:-1] + [1])
+        segs = [
+            f.createIfcLineIndex(ids) if k == "line" else f.createIfcArcIndex(ids) for k, ids in segments
+        ]
+        plist = f.createIfcCartesianPointList2D([list(p) for p in points])
+        curve = f.createIfcIndexedPolyCurve(plist, segs, False)
+        prof = f.createIfcArbitraryClosedProfileDef("AREA", None, curve)
+        pos = f.createIfcAxis2Placement3D(f.createIfcCartesianPoint((0.0, 0.0, 0.0)), None, None)
+        solid = f.createIfcExtrudedAreaSolid(prof, pos, f.createIfcDirection((0.0, 0.0, 1.0)), self.u(depth_mm))
+        return f.createIfcShapeRepresentation(self.body, "Body", "SweptSolid", [solid])
+
+    def mesh_rep(self, vertices, faces):
+        f = self.f
+        pts = f.createIfcCartesianPointList3D([[self.u(c) for c in v] for v in np.asarray(vertices)])
+        idx = [[int(i) + 1 for i in tri] for tri in np.asarray(faces)]
+        fs = f.createIfcTriangulatedFaceSet(pts, None, True, idx, None)
+        return f.createIfcShapeRepresentation(self.body, "Body", "Tessellation", [fs])
+
+    def axis_rep(self, length_mm):
+        f = self.f
+        line = f.createIfcPolyline(
+            [f.createIfcCartesianPoint((0.0, 0.0, 0.0)), f.createIfcCartesianPoint((0.0, 0.0, self.u(length_mm)))]
+        )
+        return f.createIfcShapeRepresentation(self.axis, "Axis", "Curve3D", [line])
+
+    def measure(self, p: S.Prop, value):
+        if p.quantity == "length":
+            value = self.u(value)
+        if p.quantity == "text":
+            return self.f.create_entity(p.ifc_type, str(value))
+        return self.f.create_entity(p.ifc_type, float(value))
+
+    def prop_entity(self, p: S.Prop, value):
+        f = self.f
+        if p.kind in ("single", "enum"):
+            return f.createIfcPropertySingleValue(p.name, None, self.measure(p, value), None)
+        if p.kind == "bounded":
+            return f.createIfcPropertyBoundedValue(p.name, None, self.measure(p, value.upper), self.measure(p, value.lower), None, None)
+        return f.createIfcPropertyListValue(p.name, None, [self.measure(p, v) for v in value], None)
+
+    def pset(self, obj, pset_name, values: dict, key):
+        props = [self.prop_entity(S.prop(pset_name, n), v) for n, v in values.items()]
+        ps = self.f.createIfcPropertySet(self.guid(f"pset:{key}:{pset_name}"), None, pset_name, None, props)
+        self.f.createIfcRelDefinesByProperties(self.guid(f"rel:{key}:{pset_name}"), None, None, None, [obj], ps)
+
+
+def joint_property_values(joint: Joint) -> dict:
+    """{pset: {property: value}} of a Joint, in mm/deg, the inverse of reading (fill side '+Y')."""
+    J, P, C, U, F = (S.PREFIX + n for n in ("Joint", "ProcessTolerances", "ConstructionTolerances", "Uncertainty", "FillTask"))
+    from ..frames import matrix_to_euler_xyz
+
+    fill, un = joint.fill, joint.uncertainty
+    return {
+        J: {"JointKind": joint.kind, "EdgePreparation": joint.preparation, "GapWidth": joint.gap_width_mm,
+            "GapDepth": joint.gap_depth_mm, "JointLength": joint.length_mm, "FillSide": "+Y",
+            **{f"CornerP{i + 1}": tuple(joint.corners[i]) for i in range(4)}},
+        P: {"Position": joint.process.position_mm, "Orientation": joint.process.orientation_deg,
+            "FillVolume": joint.process.volume_pct},
+        C: {"GapWidth": joint.construction.gap_width_mm, "Position": joint.construction.position_mm,
+            "Angle": joint.construction.angle_deg},
+        U: {"RobotPosition": un.robot_position_mm, "RobotOrientation": un.robot_orientation_deg,
+            "PlacementPosition": un.placement_position_mm, "PlacementOrientation": un.placement_orientation_deg,
+            "WorkpieceGeometry": un.geometry_mm},
+        F: {"WorkType": fill.work_type, "FillProfile": fill.profile, "DepthToWidthRatio": fill.depth_to_width,
+            "FillerMaterial": fill.material, "SpecificVolume": fill.specific_volume_mm3_g,
+            "FlowRate": fill.dispenser.flowrate_mm3_s, "NozzleOuterWidth": fill.dispenser.nozzle_outer_width_mm,
+            "NozzleOrificeArea": fill.dispenser.orifice_area_mm2,
+            "ToolToGapTranslation": tuple(float(v) for v in fill.T_gap_tool[:3, 3]),
+            "ToolToGapRotation": matrix_to_euler_xyz(fill.T_gap_tool[:3, :3]),
+            "SensorStep": fill.sensor_step_mm},
+    }
+
+
+def write_ifc(path, name: str, elements: list[ElementDesign], joints: list[JointDesign],
+              schema: str = "IFC4", length_unit: str = "MILLIMETRE", stamp: str = "2026-01-01T00:00:00") -> None:
+    """Write a joint model with embedded metadata, deterministically (fixed GUIDs and time stamp)."""
+    w = _Writer(name, schema, length_unit, stamp)
+    f = w.f
+    made = {}
+    for el in elements:
+        e = w.create(el.ifc_class, el.name, key=f"element:{el.key}", predefined_type=el.predefined_type)
+        if el.object_type:
+            e.ObjectType = el.object_type
+        w.place(e, el.T_world_object)
+        rep = w.profile_solid(el.profile, el.extrusion_mm) if el.profile else w.mesh_rep(*el.mesh)
+        w.api.geometry.assign_representation(f, product=e, representation=rep)
+        made[el.key] = e
+    J = S.PREFIX + "Joint"
+    for jd in joints:
+        jt = jd.joint
+        e = w.create(jd.ifc_class, jt.name, key=f"joint:{jd.key}", predefined_type="USERDEFINED")
+        e.ObjectType = "SEALANT_JOINT" if jt.fill.work_type == "caulking" else jt.fill.work_type.upper() + "_JOINT"
+        w.place(e, jt.T_world_joint)
+        w.api.geometry.assign_representation(f, product=e, representation=w.axis_rep(jt.length_mm))
+        values = joint_property_values(jt)
+        for pset_name, vals in values.items():
+            if S.PSETS[pset_name].on == "joint":
+                w.pset(e, pset_name, vals, f"joint:{jd.key}")
+        f.createIfcRelConnectsWithRealizingElements(
+            w.guid(f"connects:{jd.key}"), None, f"{jt.name} connection", None, None,
+            made[jd.workpiece_a], made[jd.workpiece_b], [e], jt.kind.upper(),
+        )
+        task = w.create("IfcTask", f"Fill {jt.name}", key=f"task:{jd.key}", predefined_type="USERDEFINED")
+        task.ObjectType = S.TASK_OBJECT_TYPE
+        task.IsMilestone = False
+        task.Description = f"{jt.fill.work_type} of joint {jt.name}"
+        w.pset(task, S.PREFIX + "FillTask", values[S.PREFIX + "FillTask"], f"task:{jd.key}")
+        f.createIfcRelAssignsToProduct(w.guid(f"assigns:{jd.key}"), None, None, None, [task], None, e)
+        made[f"joint:{jd.key}"] = e
+    products = [made[k] for k in made]
+    f.createIfcRelContainedInSpatialStructure(w.guid("contained"), None, None, None, products, w.storey)
+    w.fix_guids()
+    with atomic_path(path) as tmp:
+        f.write(str(tmp))
+
+
+def validate_ifc_file(path) -> list[str]:
+    """Express-rule validation with ifcopenshell.validate; returns the issues as lines (empty = valid)."""
+    import logging
+
+    import ifcopenshell.validate as iv
+
+    f = open_ifc(path)
+    logger = logging.getLogger(f"bimadapt.validate.{id(f)}")
+    logger.propagate = False
+    handler = iv.json_logger()
+    iv.validate(f, handler, express_rules=True)
+    return [f"{s.get('instance', '')}: {s.get('message', s)}".strip(": ") for s in handler.statements]
+
+
+def ids_report(path, ids_path) -> tuple[bool, list[str]]:
+    """Check the model against an IDS file with ifctester; (passed, failure lines)."""
+    from ifctester import ids as I
+
+    f = open_ifc(path)
+    spec = I.open(str(ids_path))
+    spec.validate(f)
+    failures = []
+    for sp in spec.specifications:
+        if sp.status is False:
+            for req in sp.requirements:
+                for fail in getattr(req, "failures", []) or []:
+                    el = fail.get("element") if isinstance(fail, dict) else getattr(fail, "element", None)
+                    reason = fail.get("reason") if isinstance(fail, dict) else getattr(fail, "reason", fail)
+                    label = _element_label(el) if el is not None and hasattr(el, "GlobalId") else str(el)
+                    failures.append(f"{sp.name}: {label}: {reason}")
+            if not failures:
+                failures.append(f"{sp.name}: failed")
+    return all(sp.status is not False for sp in spec.specifications), failures

@@ -1,0 +1,388 @@
+"""The embedded bimadapt metadata: the ONE place that names every property, its type, unit and default.
+
+A joint is an IfcElement (IfcBuildingElementProxy, IfcDiscreteAccessory, ... any class) that
+realizes the connection between its two workpieces through IfcRelConnectsWithRealizingElements
+(RelatingElement = workpiece A, RelatedElement = workpiece B). It carries the property sets
+BIMADAPT_Joint, BIMADAPT_ProcessTolerances, BIMADAPT_ConstructionTolerances and (optionally)
+BIMADAPT_Uncertainty. The fill work is an IfcTask assigned to the joint (IfcRelAssignsToProduct)
+carrying BIMADAPT_FillTask. The prefix is ours: buildingSMART reserves ``Pset_`` and ``Qto_``.
+
+In USD the same information sits on the joint prim through codeless single-apply API schemas, one
+per property set (BimAdaptJointAPI, ...), attributes named ``bimadapt:<group>:<name>``; workpieces
+are UsdGeomMesh prims targeted by the relationships ``bimadapt:joint:workpieceA`` / ``workpieceB``.
+
+Units. Lengths and plane angles use IFC measure types and are read in the project's units (a model
+in metres or radians is converted once, on load, to mm and degrees); in USD lengths follow the
+stage's metersPerUnit and angles are degrees. Quantities that IFC projects rarely declare units for
+(flowrate, specific volume, orifice area, percentages) are IfcReal in the fixed unit named here.
+
+From this module the code generates ``ifc_samples/bimadapt.ids`` (IDS 1.0), the USD schema
+(``model/usdschema/generatedSchema.usda`` + ``plugInfo.json``) and ``docs/metadata.md``::
+
+    python -m bimadapt.model.schema --write    # regenerate all three
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+PREFIX = "BIMADAPT_"
+USD_NAMESPACE = "bimadapt"
+
+JOINT_KINDS = ("butt", "tee", "lap")
+PREPARATIONS = ("square", "bevel", "flare")
+FILL_PROFILES = ("flush", "concave", "convex", "recessed")
+WORK_TYPES = ("caulking", "welding", "grouting", "drywall_finishing")
+FILL_SIDES = ("+Y", "-Y")
+
+TASK_OBJECT_TYPE = "JOINT_FILLING"
+REL_WORKPIECE_A = "workpieceA"
+REL_WORKPIECE_B = "workpieceB"
+
+
+@dataclass(frozen=True)
+class Prop:
+    """One embedded property.
+
+    kind: 'single' (IfcPropertySingleValue), 'bounded' (IfcPropertyBoundedValue: lower, upper),
+    'list' (IfcPropertyListValue of ``size`` values), 'enum' (IfcPropertySingleValue IfcLabel
+    restricted to ``enum``). quantity: 'length' and 'angle' convert with the model's units; 'fixed'
+    is read as stored, in ``unit``; 'text' for labels.
+    """
+
+    pset: str
+    name: str
+    kind: str
+    ifc_type: str
+    quantity: str
+    unit: str
+    doc: str
+    required: bool = True
+    default: object = None
+    enum: tuple = ()
+    size: int = 1
+
+    @property
+    def usd_group(self) -> str:
+        return PSETS[self.pset].usd_group
+
+    @property
+    def usd_name(self) -> str:
+        return f"{USD_NAMESPACE}:{self.usd_group}:{self.name[0].lower()}{self.name[1:]}"
+
+    @property
+    def usd_type(self) -> str:
+        if self.kind == "enum":
+            return "token"
+        if self.quantity == "text":
+            return "string"
+        if self.kind == "bounded":
+            return "double2"
+        if self.kind == "list":
+            return {2: "double2", 3: "double3"}[self.size]
+        return "double"
+
+
+@dataclass(frozen=True)
+class PsetDef:
+    name: str
+    on: str  # 'joint' or 'task'
+    usd_group: str
+    usd_api: str
+    required: bool
+    doc: str
+
+
+PSETS: dict[str, PsetDef] = {
+    p.name: p
+    for p in (
+        PsetDef(PREFIX + "Joint", "joint", "joint", "BimAdaptJointAPI", True,
+                "The designed joint: kind, preparation, gap and corners in the joint frame."),
+        PsetDef(PREFIX + "ProcessTolerances", "joint", "process", "BimAdaptProcessTolerancesAPI", True,
+                "How far the tool may be from the actual joint (seed eq 3.2). Gates the robot: a plan "
+                "whose perception uncertainty exceeds them must not run."),
+        PsetDef(PREFIX + "ConstructionTolerances", "joint", "construction", "BimAdaptConstructionTolerancesAPI",
+                True, "How far the as-built joint may deviate from its design. A quality verdict for the "
+                "project, never a refusal: adapting to deviations is the point."),
+        PsetDef(PREFIX + "Uncertainty", "joint", "uncertainty", "BimAdaptUncertaintyAPI", False,
+                "Expected 1-sigma uncertainties of the kinematic chain (seed eq 3.2)."),
+        PsetDef(PREFIX + "FillTask", "task", "fill", "BimAdaptFillTaskAPI", True,
+                "The embedded work plan of the IfcTask assigned to the joint: fill profile, filler, "
+                "dispenser, tool-to-gap transform and sensing step."),
+    )
+}
+
+_J, _P, _C, _U, _F = (PREFIX + n for n in ("Joint", "ProcessTolerances", "ConstructionTolerances", "Uncertainty", "FillTask"))
+
+PROPERTIES: tuple[Prop, ...] = (
+    # --- the joint
+    Prop(_J, "JointKind", "enum", "IfcLabel", "text", "", "Abutment configuration (seed Table 3.1).", enum=JOINT_KINDS),
+    Prop(_J, "EdgePreparation", "enum", "IfcLabel", "text", "", "Edge preparation (seed Table 3.1).", enum=PREPARATIONS),
+    Prop(_J, "GapWidth", "single", "IfcPositiveLengthMeasure", "length", "mm", "Designed gap opening width, p1 to p3."),
+    Prop(_J, "GapDepth", "single", "IfcPositiveLengthMeasure", "length", "mm", "Designed gap depth, p1 to p2."),
+    Prop(_J, "JointLength", "single", "IfcPositiveLengthMeasure", "length", "mm",
+         "Length of the joint along the local +z axis of the joint element's placement."),
+    Prop(_J, "FillSide", "enum", "IfcLabel", "text", "",
+         "Side of the joint element's local frame that receives the fill: '+Y' or '-Y'. bimadapt turns "
+         "the frame 180 deg about z for '-Y', so that its gap frame's y always points to the fill side.",
+         required=False, default="+Y", enum=FILL_SIDES),
+    *(Prop(_J, f"CornerP{i}", "list", "IfcLengthMeasure", "length", "mm",
+           f"Designed corner p{i} (x, y) in the joint's section plane (local x-y at z = 0). " + d, size=2)
+      for i, d in ((1, "Fill-side corner of workpiece A."), (2, "Inner corner of workpiece A below p1."),
+                   (3, "Fill-side corner of workpiece B; g x (p3 - p1) points to the fill side."),
+                   (4, "Inner corner of workpiece B below p3."))),
+    # --- process tolerances
+    Prop(_P, "Position", "bounded", "IfcLengthMeasure", "length", "mm", "Allowed tool-to-joint position error."),
+    Prop(_P, "Orientation", "bounded", "IfcPlaneAngleMeasure", "angle", "deg", "Allowed tool-to-joint orientation error."),
+    Prop(_P, "FillVolume", "bounded", "IfcReal", "fixed", "%", "Allowed deposited volume error."),
+    # --- construction tolerances
+    Prop(_C, "GapWidth", "bounded", "IfcPositiveLengthMeasure", "length", "mm", "Accepted range of the as-built gap width."),
+    Prop(_C, "Position", "bounded", "IfcLengthMeasure", "length", "mm", "Accepted deviation of the joint's position from the design."),
+    Prop(_C, "Angle", "bounded", "IfcPlaneAngleMeasure", "angle", "deg", "Accepted deviation of the joint's direction from the design."),
+    # --- uncertainties (optional, defaults from seed 4.3.1)
+    Prop(_U, "RobotPosition", "single", "IfcPositiveLengthMeasure", "length", "mm",
+         "Robot pose on site, position 1-sigma.", required=False, default=20.0),
+    Prop(_U, "RobotOrientation", "single", "IfcPlaneAngleMeasure", "angle", "deg",
+         "Robot pose on site, orientation 1-sigma.", required=False, default=1.0),
+    Prop(_U, "PlacementPosition", "single", "IfcPositiveLengthMeasure", "length", "mm",
+         "Workpiece placement, position 1-sigma.", required=False, default=10.0),
+    Prop(_U, "PlacementOrientation", "single", "IfcPlaneAngleMeasure", "angle", "deg",
+         "Workpiece placement, orientation 1-sigma.", required=False, default=1.0),
+    Prop(_U, "WorkpieceGeometry", "single", "IfcPositiveLengthMeasure", "length", "mm",
+         "Workpiece geometric deviation 1-sigma.", required=False, default=2.0),
+    # --- the fill task
+    Prop(_F, "WorkType", "enum", "IfcLabel", "text", "", "Plan formulation.", required=False, default="caulking", enum=WORK_TYPES),
+    Prop(_F, "FillProfile", "enum", "IfcLabel", "text", "", "Upper fill profile (seed 4.3.5.1).",
+         required=False, default="flush", enum=FILL_PROFILES),
+    Prop(_F, "DepthToWidthRatio", "single", "IfcPositiveRatioMeasure", "fixed", "1",
+         "Fill depth over fill width (seed eq 4.9); 0.5 is the caulking guideline.", required=False, default=0.5),
+    Prop(_F, "FillerMaterial", "single", "IfcLabel", "text", "", "Name of the filler material."),
+    Prop(_F, "SpecificVolume", "single", "IfcReal", "fixed", "mm3/g", "Filler specific volume (seed 4.3.6.1)."),
+    Prop(_F, "FlowRate", "single", "IfcReal", "fixed", "mm3/s", "Dispenser volumetric flowrate (seed eq 4.41)."),
+    Prop(_F, "NozzleOuterWidth", "single", "IfcPositiveLengthMeasure", "length", "mm", "Nozzle outer width."),
+    Prop(_F, "NozzleOrificeArea", "single", "IfcReal", "fixed", "mm2", "Nozzle orifice area."),
+    Prop(_F, "ToolToGapTranslation", "list", "IfcLengthMeasure", "length", "mm",
+         "Tool frame origin in the gap frame (seed eq 4.38).", required=False, default=(0.0, 0.0, 0.0), size=3),
+    Prop(_F, "ToolToGapRotation", "list", "IfcPlaneAngleMeasure", "angle", "deg",
+         "Tool frame orientation in the gap frame, fixed-axis X, Y, Z angles (seed eq 4.37).",
+         required=False, default=(0.0, 0.0, 0.0), size=3),
+    Prop(_F, "SensorStep", "single", "IfcPositiveLengthMeasure", "length", "mm",
+         "Spacing of the sensing profiles along the joint (seed 4.3.3).", required=False, default=2.0),
+)
+
+
+def props(pset: str) -> tuple[Prop, ...]:
+    """The properties of ``pset``, in schema order."""
+    return tuple(p for p in PROPERTIES if p.pset == pset)
+
+
+def prop(pset: str, name: str) -> Prop:
+    for p in PROPERTIES:
+        if p.pset == pset and p.name == name:
+            return p
+    raise KeyError(f"{pset}.{name}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Generators: IDS, USD schema, docs
+# ---------------------------------------------------------------------------------------------
+
+def build_ids():
+    """The IDS 1.0 document (an ifctester.ids.Ids) that every joint model must pass."""
+    from ifctester import ids
+
+    doc = ids.Ids(
+        title="bimadapt joint metadata",
+        description="Joints carrying an embedded joint-filling work plan and tolerances (bimadapt).",
+        author="bimadapt@example.org",
+        version="1",
+        purpose="Check that a model carries what bimadapt needs to sense, adapt and fill its joints.",
+    )
+    for pset in PSETS.values():
+        anchor = props(pset.name)[0]
+        spec = ids.Specification(
+            name=f"{pset.name} on every {'joint' if pset.on == 'joint' else 'fill task'}",
+            ifcVersion=["IFC4", "IFC4X3_ADD2"],
+            description=pset.doc,
+        )
+        if pset.on == "task":
+            spec.applicability.append(ids.Entity(name="IFCTASK"))
+            spec.applicability.append(ids.Attribute(name="ObjectType", value=TASK_OBJECT_TYPE))
+        else:
+            spec.applicability.append(ids.Property(propertySet=_J, baseName="JointKind"))
+        for p in props(pset.name):
+            value = None
+            if p.enum:
+                value = ids.Restriction(options={"enumeration": list(p.enum)}, base="string")
+            required = p.required and pset.required
+            spec.requirements.append(
+                ids.Property(propertySet=p.pset, baseName=p.name, dataType=p.ifc_type.upper(), value=value,
+                             cardinality="required" if required else "optional",
+                             instructions=f"{p.doc} Unit: {p.unit or 'none'}.")
+            )
+        if pset.name == _J:
+            spec.requirements.append(
+                ids.Attribute(name="GlobalId", instructions="The joint's id in bimadapt is its GlobalId.")
+            )
+        doc.specifications.append(spec)
+    return doc
+
+
+def generated_schema_usda() -> str:
+    """Text of the codeless USD schema (generatedSchema.usda) for the API schemas."""
+    out = [
+        "#usda 1.0",
+        "(",
+        '    "WARNING: THIS FILE IS GENERATED BY bimadapt.model.schema.  DO NOT EDIT."',
+        ")",
+        "",
+    ]
+    for pset in PSETS.values():
+        out.append(f'class "{pset.usd_api}" (')
+        out.append(f'    doc = """{pset.doc}"""')
+        out.append(")")
+        out.append("{")
+        for p in props(pset.name):
+            meta = [f'doc = """{p.doc} Unit: {p.unit or "none"}."""']
+            if p.enum:
+                meta.append("allowedTokens = [" + ", ".join(f'"{e}"' for e in p.enum) + "]")
+            default = _usd_default(p)
+            out.append(f"    uniform {p.usd_type} {p.usd_name}{default} (")
+            out.extend(f"        {m}" for m in meta)
+            out.append("    )")
+        if pset.name == _J:
+            for rel, which in ((REL_WORKPIECE_A, "A (corners p1, p2)"), (REL_WORKPIECE_B, "B (corners p3, p4)")):
+                out.append(f"    rel {USD_NAMESPACE}:joint:{rel} (")
+                out.append(f'        doc = """The UsdGeomMesh prim of workpiece {which}."""')
+                out.append("    )")
+        out.append("}")
+        out.append("")
+    return "\n".join(out)
+
+
+def _usd_default(p: Prop) -> str:
+    if p.default is None:
+        return ""
+    if p.kind == "enum" or p.quantity == "text":
+        return f' = "{p.default}"'
+    if p.kind == "list":
+        return " = (" + ", ".join(repr(float(v)) for v in p.default) + ")"
+    return f" = {float(p.default)!r}"
+
+
+def plug_info() -> dict:
+    """plugInfo.json registering the codeless API schemas."""
+    types = {
+        "BimAdaptSchema" + pset.usd_api.removeprefix("BimAdapt"): {
+            "alias": {"UsdSchemaBase": pset.usd_api},
+            "apiSchemaType": "singleApply",
+            "autoGenerated": True,
+            "bases": ["UsdAPISchemaBase"],
+            "schemaKind": "singleApplyAPI",
+        }
+        for pset in PSETS.values()
+    }
+    return {
+        "Plugins": [
+            {
+                "Info": {"Types": types},
+                "LibraryPath": "",
+                "Name": "bimadaptSchema",
+                "ResourcePath": ".",
+                "Root": ".",
+                "Type": "resource",
+            }
+        ]
+    }
+
+
+def metadata_markdown() -> str:
+    """docs/metadata.md: enough for a BIM author to add a joint to their model in another tool."""
+    L = [
+        "# bimadapt embedded metadata",
+        "",
+        "Generated from `core/bimadapt/model/schema.py` (`python -m bimadapt.model.schema --write`); do not",
+        "edit by hand. The IDS file `ifc_samples/bimadapt.ids` checks the same rules.",
+        "",
+        "## How to add a joint to your IFC model",
+        "",
+        "1. Create the joint element: any `IfcElement` (e.g. `IfcBuildingElementProxy` with PredefinedType",
+        "   `USERDEFINED` and ObjectType `SEALANT_JOINT`, or `IfcDiscreteAccessory`). Its `ObjectPlacement` is the",
+        "   designed **joint frame** at the start of the joint: origin at the gap opening centre, local +z along the",
+        "   joint, local +y towards the fill side (or -y with `FillSide = '-Y'`), local x = y x z. The joint runs",
+        "   from local z = 0 to z = `JointLength`. It needs no body; an `Axis` curve is welcome.",
+        "2. Connect the two workpieces: an `IfcRelConnectsWithRealizingElements` with RelatingElement = workpiece A,",
+        "   RelatedElement = workpiece B, RealizingElements = [the joint]. Workpiece A holds corners p1, p2 (local",
+        "   x < 0 for a butt joint), B holds p3, p4. Both need a `Body` representation (any geometry: extrusions,",
+        "   B-reps, tessellations, mapped items).",
+        "3. Attach the property sets below to the joint (`IfcRelDefinesByProperties`).",
+        f"4. Create an `IfcTask` with PredefinedType `USERDEFINED` and ObjectType `{TASK_OBJECT_TYPE}`, assign it to",
+        "   the joint with `IfcRelAssignsToProduct` (RelatingProduct = joint) and attach `BIMADAPT_FillTask` to it.",
+        "",
+        "The joint's id in bimadapt is its GlobalId (in USD: the joint prim's path).",
+        "",
+        "Lengths and plane angles are IFC measures in the project's units (converted to mm and degrees on load).",
+        "Values typed `IfcReal` are in the fixed unit shown.",
+        "",
+        "## In USD",
+        "",
+        "Apply the API schemas named below to the joint prim (an Xform whose transform is the joint frame), set",
+        "the attributes `bimadapt:<group>:<name>` and point `bimadapt:joint:workpieceA` / `workpieceB` at the",
+        "workpieces' UsdGeomMesh prims. Lengths follow the stage's `metersPerUnit`; angles are degrees; bounded",
+        "values are `double2` (lower, upper). The schema ships in `bimadapt/model/usdschema/` (codeless).",
+        "",
+    ]
+    for pset in PSETS.values():
+        L.append(f"## {pset.name} (on the {'joint element' if pset.on == 'joint' else 'IfcTask'}; USD `{pset.usd_api}`)")
+        L.append("")
+        L.append(pset.doc + ("" if pset.required else " The whole set is optional."))
+        L.append("")
+        L.append("| property | IFC value | IFC type | unit | required | default | allowed | USD attribute | meaning |")
+        L.append("|---|---|---|---|---|---|---|---|---|")
+        kinds = {"single": "IfcPropertySingleValue", "enum": "IfcPropertySingleValue",
+                 "bounded": "IfcPropertyBoundedValue", "list": "IfcPropertyListValue"}
+        for p in props(pset.name):
+            kind = kinds[p.kind] + (f" ({p.size} values)" if p.kind == "list" else "")
+            default = "" if p.default is None else json.dumps(p.default)
+            req = "yes" if p.required and pset.required else "no"
+            L.append(f"| {p.name} | {kind} | {p.ifc_type} | {p.unit or '-'} | {req} | {default} | "
+                     f"{', '.join(p.enum) or '-'} | `{p.usd_name}` ({p.usd_type}) | {p.doc} |")
+        L.append("")
+    return "\n".join(L)
+
+
+def _write_all(root=None) -> list[str]:
+    import os
+    from pathlib import Path
+
+    from ..atomic import write_text
+
+    root = Path(root) if root else Path(__file__).resolve().parents[3]
+    here = Path(__file__).resolve().parent / "usdschema"
+    os.makedirs(here, exist_ok=True)
+    written = []
+    write_text(here / "generatedSchema.usda", generated_schema_usda() + "\n")
+    write_text(here / "plugInfo.json", json.dumps(plug_info(), indent=4, sort_keys=True) + "\n")
+    write_text(root / "docs" / "metadata.md", metadata_markdown() + "\n")
+    write_text(root / "ifc_samples" / "bimadapt.ids", ids_xml())
+    written += [str(here / "generatedSchema.usda"), str(here / "plugInfo.json"),
+                str(root / "docs" / "metadata.md"), str(root / "ifc_samples" / "bimadapt.ids")]
+    return written
+
+
+def ids_xml() -> str:
+    """The IDS document as XML text, with a fixed date so that regeneration is byte-identical."""
+    doc = build_ids()
+    doc.info["date"] = "2026-01-01"
+    return doc.to_string()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    if "--write" in sys.argv:
+        for path in _write_all():
+            print("wrote", path)
+    else:
+        print(metadata_markdown())

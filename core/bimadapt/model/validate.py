@@ -1,0 +1,88 @@
+"""Validation of a joint model: the file's own rules, the shipped IDS, and bimadapt's semantics.
+
+IFC: ifcopenshell.validate with express rules, then ifctester against ``bimadapt.ids`` (its CLI exits
+0 even on failure, so the report is read here), then loading the Scene. USD: UsdValidation's
+registered validators, then loading the Scene.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import BimAdaptError
+from . import model_format
+
+IDS_PATH = Path(__file__).resolve().parents[3] / "ifc_samples" / "bimadapt.ids"
+
+
+@dataclass
+class Check:
+    name: str
+    passed: bool
+    issues: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Verdict:
+    path: str
+    format: str
+    checks: list[Check]
+    joints: int = 0
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    def lines(self) -> list[str]:
+        out = [f"{self.path}: {'VALID' if self.passed else 'INVALID'} ({self.format}, {self.joints} joint(s))"]
+        for c in self.checks:
+            out.append(f"  [{'ok' if c.passed else 'FAIL'}] {c.name}" + (f": {len(c.issues)} issue(s)" if c.issues else ""))
+            out.extend(f"      - {i}" for i in c.issues[:20])
+            if len(c.issues) > 20:
+                out.append(f"      ... {len(c.issues) - 20} more")
+        return out
+
+
+def ids_file() -> Path:
+    """The shipped IDS: beside the package in a checkout, or regenerated into a temp folder."""
+    if IDS_PATH.is_file():
+        return IDS_PATH
+    import tempfile
+
+    from .schema import ids_xml
+
+    tmp = Path(tempfile.gettempdir()) / "bimadapt.ids"
+    tmp.write_text(ids_xml(), encoding="utf-8")
+    return tmp
+
+
+def validate_model(path, ids_path=None) -> Verdict:
+    """Validate ``path``; never raises for a bad model (problems become failed checks)."""
+    from . import load_model
+
+    fmt = model_format(path)
+    checks = []
+    if fmt == "ifc":
+        from .ifc import ids_report, validate_ifc_file
+
+        issues = validate_ifc_file(path)
+        checks.append(Check("ifcopenshell.validate (express rules)", not issues, issues))
+        ok, fails = ids_report(path, ids_path or ids_file())
+        checks.append(Check("IDS bimadapt.ids (ifctester)", ok, fails))
+    else:
+        from .usd import validate_usd_file
+
+        issues = validate_usd_file(path)
+        checks.append(Check("UsdValidation", not issues, issues))
+    n = 0
+    try:
+        scene = load_model(path)
+        n = len(scene.joints)
+        if n == 0:
+            checks.append(Check("bimadapt joints", False, ["no joint carries BIMADAPT_Joint metadata"]))
+        else:
+            checks.append(Check("bimadapt joints", True))
+    except BimAdaptError as exc:
+        checks.append(Check("bimadapt joints", False, [str(exc)]))
+    return Verdict(str(path), fmt, checks, n)
