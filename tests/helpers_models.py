@@ -1,6 +1,7 @@
 """Small joint models built from data (no build123d), for model I/O tests."""
 
 import numpy as np
+import pytest
 
 from bimadapt.frames import frame_from_axes
 from bimadapt.model.ifc import ElementDesign, JointDesign
@@ -53,3 +54,18 @@ def specimen_design(joint=None, background=False):
     if background:
         els.append(ElementDesign("W", "Background wall", "IfcWall", T_SPECIMEN, rect(-150, -86, 150, -66), 100.0))
     return els, [JointDesign("J1", joint, "A", "B")]
+
+
+def assert_same_joint(a, b):
+    assert (a.kind, a.preparation, a.fill_side) == (b.kind, b.preparation, b.fill_side)
+    for name in ("gap_width_mm", "gap_depth_mm", "length_mm"):
+        assert getattr(a, name) == pytest.approx(getattr(b, name), abs=1e-9)
+    np.testing.assert_allclose(a.corners, b.corners, atol=1e-9)
+    np.testing.assert_allclose(a.T_world_joint, b.T_world_joint, atol=1e-9)
+    np.testing.assert_allclose(a.fill.T_gap_tool, b.fill.T_gap_tool, atol=1e-9)
+    assert a.process == b.process and a.construction == b.construction
+    for f in ("robot_position_mm", "robot_orientation_deg", "placement_position_mm", "placement_orientation_deg", "geometry_mm"):
+        assert getattr(a.uncertainty, f) == pytest.approx(getattr(b.uncertainty, f), abs=1e-9)
+    assert a.fill.dispenser == b.fill.dispenser
+    for f in ("work_type", "profile", "depth_to_width", "material", "specific_volume_mm3_g", "sensor_step_mm"):
+        assert getattr(a.fill, f) == pytest.approx(getattr(b.fill, f)) if isinstance(getattr(a.fill, f), float) else getattr(a.fill, f) == getattr(b.fill, f)

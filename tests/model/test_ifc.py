@@ -8,7 +8,7 @@ from bimadapt.errors import GeometryError, MetadataError, ModelFileError, Unknow
 from bimadapt.model import load_model
 from bimadapt.model.ifc import ids_report, read_ifc, validate_ifc_file, write_ifc
 from bimadapt.model.validate import ids_file
-from helpers_models import specimen_design, specimen_joint
+from helpers_models import assert_same_joint, specimen_design, specimen_joint
 
 
 def _write(tmp_path, name="spec", **kw):
@@ -21,21 +21,6 @@ def _write(tmp_path, name="spec", **kw):
 def _only_joint(scene):
     assert len(scene.joints) == 1
     return next(iter(scene.joints.values()))
-
-
-def assert_same_joint(a, b):
-    assert (a.kind, a.preparation, a.fill_side) == (b.kind, b.preparation, b.fill_side)
-    for name in ("gap_width_mm", "gap_depth_mm", "length_mm"):
-        assert getattr(a, name) == pytest.approx(getattr(b, name), abs=1e-9)
-    np.testing.assert_allclose(a.corners, b.corners, atol=1e-9)
-    np.testing.assert_allclose(a.T_world_joint, b.T_world_joint, atol=1e-9)
-    np.testing.assert_allclose(a.fill.T_gap_tool, b.fill.T_gap_tool, atol=1e-9)
-    assert a.process == b.process and a.construction == b.construction
-    for f in ("robot_position_mm", "robot_orientation_deg", "placement_position_mm", "placement_orientation_deg", "geometry_mm"):
-        assert getattr(a.uncertainty, f) == pytest.approx(getattr(b.uncertainty, f), abs=1e-9)
-    assert a.fill.dispenser == b.fill.dispenser
-    for f in ("work_type", "profile", "depth_to_width", "material", "specific_volume_mm3_g", "sensor_step_mm"):
-        assert getattr(a.fill, f) == pytest.approx(getattr(b.fill, f)) if isinstance(getattr(a.fill, f), float) else getattr(a.fill, f) == getattr(b.fill, f)
 
 
 def test_a_written_joint_model_reads_back_the_same_metadata(tmp_path):

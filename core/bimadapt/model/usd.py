@@ -189,7 +189,9 @@ def _read_attr(path, prim, p: S.Prop, scale: float):
             return p.default
     else:
         value = attr.Get()
-    tname = str(attr.GetTypeName())
+    # The schema fixes the composed type; what another tool authored sits in the property stack.
+    authored = [str(spec.typeName) for spec in attr.GetPropertyStack()] if attr else []
+    tname = authored[0] if authored else str(attr.GetTypeName())
     if tname != p.usd_type:
         raise MetadataError(f"{where}: expected {p.usd_type}, got {tname}")
     k = scale if p.quantity == "length" else 1.0
