@@ -1,0 +1,68 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bimadapt.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECIMEN = ROOT / "ifc_samples" / "specimen_butt_joint.ifc"
+
+
+def test_validating_a_sample_prints_a_verdict_and_exits_0(capsys):
+    assert main(["validate", str(SPECIMEN)]) == 0
+    out = capsys.readouterr().out
+    assert "VALID" in out and "express rules" in out and "IDS" in out
+
+
+def test_validating_a_model_that_fails_the_ids_exits_1(tmp_path, capsys):
+    import ifcopenshell
+
+    f = ifcopenshell.open(str(SPECIMEN))
+    for ps in f.by_type("IfcPropertySet"):
+        if ps.Name == "BIMADAPT_ProcessTolerances":
+            ps.HasProperties = [p for p in ps.HasProperties if p.Name != "Position"]
+    bad = tmp_path / "bad.ifc"
+    f.write(str(bad))
+    assert main(["validate", str(bad)]) == 1
+    out = capsys.readouterr().out
+    assert "INVALID" in out and "BIMADAPT_ProcessTolerances.Position" in out
+
+
+def test_listing_joints_names_ids_kinds_and_workpieces(capsys):
+    assert main(["joints", str(SPECIMEN)]) == 0
+    out = capsys.readouterr().out
+    assert "butt/square" in out and "A:" in out and "B:" in out
+
+
+def test_listing_joints_as_json(capsys):
+    import json
+
+    assert main(["joints", "--json", str(ROOT / "usd_scenes" / "specimen_butt_joint.usda")]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["joints"][0]["id"].startswith("/World/Joints/")
+
+
+@pytest.mark.parametrize("content,suffix,message", [
+    (b"not a model", ".txt", "not an IFC or USD model"),
+    (b"ISO-10303-21;\nHEADER;\n", ".ifc", "broken IFC"),
+])
+def test_bad_input_gets_one_line_and_exit_2(tmp_path, capsys, content, suffix, message):
+    p = tmp_path / f"input{suffix}"
+    p.write_bytes(content)
+    assert main(["joints", str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err and str(p) in err
+    assert p.read_bytes() == content  # the input is never modified
+
+
+def test_a_missing_model_gets_exit_2(tmp_path, capsys):
+    assert main(["validate", str(tmp_path / "nope.ifc")]) == 2
+    assert "nope.ifc: no such file" in capsys.readouterr().err
+
+
+def test_the_console_script_is_installed():
+    exe = Path(sys.executable).with_name("bimadapt")
+    r = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("bimadapt ")
