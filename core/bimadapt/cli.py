@@ -65,6 +65,67 @@ def _cmd_demo(args) -> int:
     return EXIT_OK
 
 
+def _read_any_scan(path):
+    from .sense.scanfile import read_profiles_csv, read_scan
+
+    return read_profiles_csv(path) if str(path).lower().endswith(".csv") else read_scan(path)
+
+
+def _cmd_scan_show(args) -> int:
+    from .sense.preview import show_scan
+
+    scan = _read_any_scan(args.scan)
+    out = show_scan(scan, args.out, profile=args.profile)
+    print(f"{args.scan}: {scan.n_profiles} profiles, {scan.n_points} points "
+          f"({scan.dropped_points} non-finite dropped, {scan.empty_profiles} empty) -> {out}")
+    return EXIT_OK
+
+
+def _cmd_scan_convert(args) -> int:
+    from .sense.scanfile import write_point_cloud, write_profiles_csv, write_scan
+
+    scan = _read_any_scan(args.input)
+    suffix = Path(args.output).suffix.lower()
+    if suffix == ".npz":
+        write_scan(scan, args.output)
+    elif suffix == ".csv":
+        write_profiles_csv(scan, args.output)
+    elif suffix in (".ply", ".pcd"):
+        write_point_cloud(scan, args.output)
+    else:
+        from .errors import OutputError
+
+        raise OutputError(f"{args.output}: unknown scan format '{suffix}' (use .npz, .csv, .ply or .pcd)")
+    print(f"{args.input} -> {args.output}: {scan.n_profiles} profiles, {scan.n_points} points")
+    return EXIT_OK
+
+
+def _cmd_scan_import(args) -> int:
+    from .model import load_model
+    from .sense.plan import PlanOptions, collection_plan
+    from .sense.profiler import preset
+    from .sense.scanfile import SliceOptions, read_point_cloud, write_scan
+
+    scene = load_model(args.model)
+    joint = scene.joint(args.joint)
+    plan = collection_plan(joint, _sensor(args.sensor), PlanOptions(step_mm=args.step))
+    scan = read_point_cloud(args.cloud, plan, SliceOptions(slab_mm=args.slab, field_of_view=args.fov))
+    write_scan(scan, args.output)
+    print(f"{args.cloud} -> {args.output}: {scan.n_profiles} profiles along joint {joint.id}, "
+          f"{scan.n_points} points ({scan.empty_profiles} empty profiles)")
+    return EXIT_OK
+
+
+def _sensor(name):
+    from .errors import BimAdaptError
+    from .sense.profiler import preset
+
+    try:
+        return preset(name)
+    except ValueError as exc:
+        raise BimAdaptError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="bimadapt", description="BIM-driven adaptive joint work for construction robots.")
     p.add_argument("--version", action="version", version=f"bimadapt {__version__}")
@@ -78,6 +139,28 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("model", metavar="MODEL")
     j.add_argument("--json", action="store_true", help="machine-readable output")
     j.set_defaults(func=_cmd_joints)
+
+    sc = sub.add_parser("scan", help="look at, convert and import scans")
+    scs = sc.add_subparsers(dest="scan_command", required=True)
+    sh = scs.add_parser("show", help="PNG of a scan: 3D points coloured by profile, one profile in 2D")
+    sh.add_argument("scan", metavar="SCAN", help=".npz or profile .csv")
+    sh.add_argument("-o", "--out", required=True, metavar="PNG")
+    sh.add_argument("--profile", type=int, default=None, help="the profile drawn in 2D (default: the middle one)")
+    sh.set_defaults(func=_cmd_scan_show)
+    cv = scs.add_parser("convert", help="between .npz, profile .csv, and (export) .ply/.pcd")
+    cv.add_argument("input", metavar="IN")
+    cv.add_argument("output", metavar="OUT")
+    cv.set_defaults(func=_cmd_scan_convert)
+    im = scs.add_parser("import", help="a PLY/PCD cloud in world coordinates, sliced by a joint's collection plan")
+    im.add_argument("cloud", metavar="CLOUD")
+    im.add_argument("--model", required=True)
+    im.add_argument("--joint", required=True)
+    im.add_argument("--sensor", default="gocator2350")
+    im.add_argument("--step", type=float, default=None, help="profile spacing, mm (default: the joint's metadata)")
+    im.add_argument("--slab", type=float, default=None, help="slab thickness around each scan plane, mm (default: the step)")
+    im.add_argument("--fov", action="store_true", help="keep only points inside the sensor's field of view")
+    im.add_argument("-o", "--output", required=True, metavar="SCAN.npz")
+    im.set_defaults(func=_cmd_scan_import)
 
     d = sub.add_parser("demo", help="the main job on the shipped sample")
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
