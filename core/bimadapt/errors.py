@@ -41,5 +41,9 @@ class ScanFileError(BimAdaptError):
     """A scan file that is malformed, of a wrong format/version, or inconsistent."""
 
 
+class AsBuiltSpecError(BimAdaptError):
+    """An as-built spec (SPEC.json) that is missing, malformed or names an unknown generator/parameter."""
+
+
 class OutputError(BimAdaptError):
     """An output that cannot be written (unwritable folder, refusing to overwrite an input)."""
