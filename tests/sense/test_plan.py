@@ -46,7 +46,9 @@ def virtual_joint():
 def test_the_specimen_plan_has_a_pose_every_2_mm_along_the_joint():
     plan = collection_plan(specimen_joint(), GOCATOR_2350)
     assert plan.n_poses == 51 and plan.step_mm == 2.0 and plan.spec_name == "gocator2350"
-    np.testing.assert_array_equal(plan.stations_mm, np.arange(51) * 2.0)
+    expected = np.arange(51) * 2.0
+    expected[[0, -1]] = [0.05, 99.95]  # kept off the end faces (PlanOptions.end_margin_mm)
+    np.testing.assert_allclose(plan.stations_mm, expected, atol=1e-12)
     assert all(is_rigid(T) for T in plan.poses)
     np.testing.assert_allclose(plan.poses[:, :3, 3], np.column_stack([plan.stations_mm, np.zeros(51), np.full(51, 500.0)]))
 
@@ -84,7 +86,7 @@ def test_the_virtual_joint_in_83_centred_slices_at_5_mm():
 def test_options_override_the_embedded_step_and_the_standoff():
     plan = collection_plan(specimen_joint(), HOKUYO_URG04LX, PlanOptions(step_mm=10.0, standoff_mm=300.0))
     assert plan.n_poses == 11 and plan.standoff_mm == 300.0
-    np.testing.assert_allclose(plan.poses[-1, :3, 3], [100, 0, 300])
+    np.testing.assert_allclose(plan.poses[-1, :3, 3], [99.95, 0, 300])
     plan = collection_plan(specimen_joint(), HOKUYO_URG04LX)
     assert plan.standoff_mm == HOKUYO_URG04LX.default_standoff_mm
 

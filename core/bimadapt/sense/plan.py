@@ -55,6 +55,10 @@ class PlanOptions:
     step_mm: float | None = None
     standoff_mm: float | None = None
     centred: bool = False
+    end_margin_mm: float = 0.05
+    """The first and last stations are kept this far inside the joint's ends: a scan plane lying
+    exactly on a workpiece's end face cuts it in a degenerate way (ray casters and mesh sections
+    may or may not hit a face that lies in the plane)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,6 +151,8 @@ def collection_plan(
     E = np.eye(4) if T_world_believed is None else check_pose(T_world_believed, "T_world_believed")
 
     s = stations(float(joint.length_mm), float(step), options.centred)
+    m = min(float(options.end_margin_mm), 0.25 * float(step))
+    s = np.clip(s, m, float(joint.length_mm) - m)
     T_gs = sensor_pose_in_gap(standoff)
     # T_world_gap(s) = T_world_joint @ Trans(0, 0, s); vectorised over stations.
     poses = np.broadcast_to(T_wj @ T_gs, (len(s), 4, 4)).copy()
