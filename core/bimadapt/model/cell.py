@@ -1,0 +1,654 @@
+"""The robot cell file: which robots, where their frames are, what they carry, how fast they may go.
+
+A cell file (TOML, documented in docs/robot-cell.md) describes the physical setup that the BIM
+model does not: each robot with its KUKA base and tool (explicit frames or controller numbers
+BASE_DATA[n] / TOOL_DATA[n]), the registration of the robots' frames in one cell world when the
+sensor and the tool ride on different arms (seed 4.4: two KUKA KR120, one with the Gocator 2350,
+one with the caulk dispenser), the sensor's hand-eye mounting on its robot's flange, the
+dispenser's I/O and pressure scaling, and the motion limits. It is loaded once, validated
+completely, and returned as frozen dataclasses; a bad file raises CellFileError with a one-line
+message naming the file and the key.
+
+Frames in a cell file are KUKA frames {x, y, z, a, b, c}: mm, and degrees with A about Z, B about
+Y, C about X applied as R = Rz(A) Ry(B) Rx(C), which is the fixed-axis X, Y, Z convention of
+bimadapt.frames (seed eqs 4.19-4.27) with rx = C, ry = B, rz = A.
+
+Example::
+
+    from bimadapt.model.cell import default_cell, load_cell
+    cell = default_cell()                      # the dissertation's two-KR120 cell
+    cell.sensor.T_flange_sensor                # (4, 4) hand-eye transform, mm
+    cell.T_base_base("dispenser_arm", "sensor_arm")     # sensor arm's base in the dispenser arm's
+    cell = load_cell("my_cell.toml")
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import CellFileError, OutputError
+from ..frames import invert, pose_from_xyzabc, pose_to_xyzabc
+from ..sense.profiler import PRESETS, ProfilerSpec
+
+FORMAT = "bimadapt-cell"
+VERSION = 1
+DEFAULT_CELL = "dissertation_kr120.toml"
+
+BASE_NUMBERS = range(0, 33)
+"""KUKA KR C4: BASE_DATA[1..32]; 0 is $NULLFRAME (the robot's $WORLD)."""
+TOOL_NUMBERS = range(0, 17)
+"""KUKA KR C4: TOOL_DATA[1..16]; 0 is $NULLFRAME (the flange)."""
+DIGITAL_OUTPUTS = range(1, 4097)
+"""$OUT[1..4096]."""
+ANALOG_OUTPUTS = range(1, 33)
+"""$ANOUT[1..32]; each takes a value in [-1, 1], i.e. -10 V .. +10 V."""
+ANOUT_VOLTS_PER_UNIT = 10.0
+"""$ANOUT[n] = 1.0 drives +10 V."""
+
+_FRAME_KEYS = ("x", "y", "z", "a", "b", "c")
+
+
+# --------------------------------------------------------------------------------------------
+# data
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A KUKA frame: translation x, y, z in mm; rotation a (about Z), b (about Y), c (about X) in
+    degrees, R = Rz(a) Ry(b) Rx(c). Defaults: the identity."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    a: float = 0.0
+    b: float = 0.0
+    c: float = 0.0
+
+    @property
+    def T(self) -> np.ndarray:
+        """(4, 4) float64 pose, mm."""
+        return pose_from_xyzabc(self.x, self.y, self.z, self.c, self.b, self.a)
+
+    @classmethod
+    def from_pose(cls, T) -> "Frame":
+        """The KUKA frame of a (4, 4) pose (mm)."""
+        x, y, z, rx, ry, rz = pose_to_xyzabc(T)
+        return cls(x, y, z, rz, ry, rx)
+
+
+@dataclass(frozen=True)
+class FrameRef:
+    """A base or tool: either a controller number (BASE_DATA[number] / TOOL_DATA[number], the
+    values live in the controller) or an explicit frame written into the program. Exactly one."""
+
+    number: int | None = None
+    frame: Frame | None = None
+
+    def __post_init__(self):
+        if (self.number is None) == (self.frame is None):
+            raise ValueError("FrameRef: give exactly one of number and frame")
+
+    @property
+    def is_number(self) -> bool:
+        return self.number is not None
+
+    @property
+    def T(self) -> np.ndarray:
+        """(4, 4) pose, mm; ValueError for a controller number (its value is not in the file)."""
+        if self.frame is None:
+            raise ValueError(f"frame number {self.number} is held by the controller; its pose is not known here")
+        return self.frame.T
+
+
+@dataclass(frozen=True)
+class Robot:
+    """One arm.
+
+    base: the KUKA BASE (relative to the robot's $WORLD) in which the robot's program positions
+    and its recorded poses are given. tool: the KUKA TOOL, the TCP relative to the flange.
+    registration: T_world_base, this robot's base in the cell world (the registration between
+    the robots' bases when sensor and tool ride on different arms); None means the identity and
+    is allowed only when the sensor and the dispenser share the robot.
+    speed_at_100_percent_mm_s: the speed-percentage calibration (seed Fig 4.13: 205 mm/s).
+    """
+
+    name: str
+    model: str
+    base: FrameRef
+    tool: FrameRef
+    speed_at_100_percent_mm_s: float
+    registration: Frame | None = None
+
+    @property
+    def T_world_base(self) -> np.ndarray:
+        """(4, 4) float64, mm: the robot's base in the cell world (identity when unregistered)."""
+        return self.registration.T if self.registration is not None else np.eye(4)
+
+    def speed_percent(self, speed_mm_s: float) -> float:
+        """Speed command in percent for a path speed in mm/s (linear calibration, seed 4.3.6)."""
+        return 100.0 * float(speed_mm_s) / self.speed_at_100_percent_mm_s
+
+
+@dataclass(frozen=True)
+class SensorMount:
+    """The profiler and its hand-eye transform. mount: T_flange_sensor, the sensor frame (origin at
+    the emitter, +z along the central beam, +x along the laser line) in the flange frame.
+    profiler: the name of a preset in bimadapt.sense.profiler.PRESETS."""
+
+    robot: str
+    profiler: str
+    mount: Frame
+
+    @property
+    def T_flange_sensor(self) -> np.ndarray:
+        """(4, 4) float64, mm."""
+        return self.mount.T
+
+    @property
+    def spec(self) -> ProfilerSpec:
+        return PRESETS[self.profiler]
+
+
+@dataclass(frozen=True)
+class PressureOutput:
+    """An analog output $ANOUT[number] that sets the dispenser's pressure.
+
+    psi_per_unit: pressure per unit of $ANOUT (1.0 = +10 V); psi_per_volt = psi_per_unit / 10.
+    """
+
+    number: int
+    psi_per_unit: float
+
+    @property
+    def psi_per_volt(self) -> float:
+        return self.psi_per_unit / ANOUT_VOLTS_PER_UNIT
+
+    def value_for(self, psi: float) -> float:
+        """$ANOUT value for a pressure in psi; ValueError outside [-1, 1]."""
+        v = float(psi) / self.psi_per_unit
+        if not -1.0 <= v <= 1.0:
+            raise ValueError(f"pressure {psi} psi needs $ANOUT[{self.number}] = {v:.4g}, outside [-1, 1]")
+        return v
+
+
+@dataclass(frozen=True)
+class CellDispenser:
+    """The fill dispenser on a robot: its I/O and its calibration (seed 4.3.6).
+
+    on_output: $OUT number that opens (TRUE) and closes the flow. pressure: optional analog output
+    (None: a manually set regulator, as in the seed). operating_pressure_psi: the pressure used.
+    flowrate_model: a reference to the flowrate calibration (a calibration record name or file);
+    flowrate_mm3_s / flowrate_sigma_mm3_s: the calibrated volumetric flowrate at the operating
+    pressure and its 1-sigma. Nozzle: outer width and orifice area of the external nozzle, and the
+    optional inner nozzle (seed Fig 4.11). None = not stated.
+    """
+
+    robot: str
+    on_output: int
+    operating_pressure_psi: float
+    pressure: PressureOutput | None = None
+    flowrate_model: str = ""
+    flowrate_mm3_s: float | None = None
+    flowrate_sigma_mm3_s: float | None = None
+    nozzle_outer_width_mm: float | None = None
+    orifice_area_mm2: float | None = None
+    inner_orifice_diameter_mm: float | None = None
+    inner_orifice_area_mm2: float | None = None
+
+    @property
+    def effective_orifice_area_mm2(self) -> float | None:
+        """The orifice the filler leaves through: the inner nozzle's when one is fitted."""
+        return self.inner_orifice_area_mm2 if self.inner_orifice_area_mm2 is not None else self.orifice_area_mm2
+
+    def to_scene_dispenser(self):
+        """The bimadapt.model.scene.Dispenser of this device (flowrate, outer nozzle width, effective
+        orifice area); ValueError naming what the cell does not give."""
+        from .scene import Dispenser
+
+        values = {
+            "flowrate_mm3_s": self.flowrate_mm3_s,
+            "nozzle_outer_width_mm": self.nozzle_outer_width_mm,
+            "orifice_area_mm2": self.effective_orifice_area_mm2,
+        }
+        missing = [k for k, v in values.items() if v is None]
+        if missing:
+            raise ValueError(f"dispenser: {', '.join(missing)} not given in the cell")
+        return Dispenser(**values)
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """Process motion limits.
+
+    safe_approach_height_mm: distance above the work (along the gap frame's +y, the fill side) at
+    which the tool approaches and leaves; default 100 mm.
+    path_speed_limit_mm_s: highest TCP path speed; default 250 mm/s (the T1 reduced speed of
+    ISO 10218-1, safe for a first run). orientation_speed_limit_deg_s: highest orientation speed;
+    default 90 deg/s.
+    """
+
+    safe_approach_height_mm: float = 100.0
+    path_speed_limit_mm_s: float = 250.0
+    orientation_speed_limit_deg_s: float = 90.0
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A robot cell: robots (by name, in file order), the sensor, the dispenser (None for a
+    sensing-only cell) and the motion limits. source: the file it came from."""
+
+    name: str
+    robots: tuple[Robot, ...]
+    sensor: SensorMount
+    dispenser: CellDispenser | None = None
+    motion: MotionLimits = field(default_factory=MotionLimits)
+    description: str = ""
+    source: str = field(default="", compare=False)
+
+    def robot(self, name: str) -> Robot:
+        for r in self.robots:
+            if r.name == name:
+                return r
+        known = ", ".join(r.name for r in self.robots)
+        raise KeyError(f"{self.source or self.name}: unknown robot '{name}' (robots: {known})")
+
+    @property
+    def sensor_robot(self) -> Robot:
+        return self.robot(self.sensor.robot)
+
+    @property
+    def dispenser_robot(self) -> Robot | None:
+        return self.robot(self.dispenser.robot) if self.dispenser else None
+
+    def T_base_base(self, a: str, b: str) -> np.ndarray:
+        """(4, 4) float64, mm: T_a_b, robot b's base expressed in robot a's base.
+
+        A scan recorded in the sensor robot's base maps into the dispenser robot's base with
+        ``T_base_base(dispenser_robot, sensor_robot)`` (the cell world cancels out).
+        """
+        return invert(self.robot(a).T_world_base) @ self.robot(b).T_world_base
+
+    def path_speed_limit_mm_s(self, robot: str) -> float:
+        """The effective path speed limit of ``robot``: the cell limit or what 100 % gives."""
+        return min(self.motion.path_speed_limit_mm_s, self.robot(robot).speed_at_100_percent_mm_s)
+
+
+# --------------------------------------------------------------------------------------------
+# loading
+
+
+class _Reader:
+    """Typed access to a parsed TOML document; every failure names the file and the key."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, msg: str):
+        raise CellFileError(f"{self.source}: {key}: {msg}")
+
+    def table(self, doc: dict, key: str, path: str, allowed: tuple, required: bool = True) -> dict | None:
+        full = f"{path}.{key}" if path else key
+        if key not in doc:
+            if required:
+                self.fail(full, "missing table")
+            return None
+        value = doc[key]
+        if not isinstance(value, dict):
+            self.fail(full, f"expected a table, got {_kind(value)}")
+        self.only(value, full, allowed)
+        return value
+
+    def only(self, table: dict, path: str, allowed: tuple):
+        for k in table:
+            if k not in allowed:
+                self.fail(f"{path}.{k}" if path else k, f"unknown key (allowed: {', '.join(allowed)})")
+
+    def string(self, doc: dict, key: str, path: str, default=None, required=True) -> str:
+        full = f"{path}.{key}" if path else key
+        if key not in doc:
+            if required:
+                self.fail(full, "missing key (expected a string)")
+            return default
+        v = doc[key]
+        if not isinstance(v, str):
+            self.fail(full, f"expected a string, got {_kind(v)}")
+        return v
+
+    def number(self, doc: dict, key: str, path: str, default=None, required=True, positive=False) -> float | None:
+        full = f"{path}.{key}" if path else key
+        if key not in doc:
+            if required:
+                self.fail(full, "missing key (expected a number)")
+            return default
+        v = doc[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(full, f"expected a number, got {_kind(v)}")
+        v = float(v)
+        if not math.isfinite(v):
+            self.fail(full, "expected a finite number")
+        if positive and v <= 0:
+            self.fail(full, f"expected a positive number, got {v:g}")
+        return v
+
+    def integer(self, doc: dict, key: str, path: str, allowed: range, required=True) -> int | None:
+        full = f"{path}.{key}" if path else key
+        if key not in doc:
+            if required:
+                self.fail(full, "missing key (expected an integer)")
+            return None
+        return self.int_value(doc[key], full, allowed)
+
+    def int_value(self, v, full: str, allowed: range) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(full, f"expected an integer, got {_kind(v)}")
+        if v not in allowed:
+            self.fail(full, f"{v} is outside {allowed.start}..{allowed.stop - 1}")
+        return v
+
+    def frame(self, v, full: str) -> Frame:
+        if not isinstance(v, dict):
+            self.fail(full, f"expected a frame table {{x, y, z, a, b, c}}, got {_kind(v)}")
+        self.only(v, full, _FRAME_KEYS)
+        return Frame(*(self.number(v, k, full) for k in _FRAME_KEYS))
+
+    def frame_ref(self, doc: dict, key: str, path: str, numbers: range, what: str) -> FrameRef:
+        full = f"{path}.{key}"
+        if key not in doc:
+            self.fail(full, f"missing key (expected a {what} number or a frame table {{x, y, z, a, b, c}})")
+        v = doc[key]
+        if isinstance(v, dict):
+            if "number" in v:
+                if any(k in v for k in _FRAME_KEYS):
+                    self.fail(full, "both a frame and a number given; give one")
+                self.only(v, full, ("number",))
+                return FrameRef(number=self.int_value(v["number"], f"{full}.number", numbers))
+            return FrameRef(frame=self.frame(v, full))
+        if isinstance(v, int) and not isinstance(v, bool):
+            return FrameRef(number=self.int_value(v, full, numbers))
+        self.fail(full, f"expected a {what} number or a frame table {{x, y, z, a, b, c}}, got {_kind(v)}")
+
+
+def _kind(v) -> str:
+    if isinstance(v, bool):
+        return f"a boolean ({str(v).lower()})"
+    if isinstance(v, dict):
+        return "a table"
+    if isinstance(v, list):
+        return "an array"
+    if isinstance(v, str):
+        return f"a string ({json.dumps(v)})"
+    if isinstance(v, int):
+        return f"an integer ({v})"
+    if isinstance(v, float):
+        return f"a float ({v:g})"
+    return type(v).__name__
+
+
+_TOP = ("format", "version", "name", "description", "motion", "robots", "sensor", "dispenser")
+_ROBOT = ("name", "model", "base", "tool", "registration", "speed_at_100_percent_mm_s")
+_SENSOR = ("robot", "profiler", "mount")
+_DISPENSER = (
+    "robot", "on_output", "pressure_output", "psi_per_unit", "psi_per_volt", "operating_pressure_psi",
+    "flowrate_model", "flowrate_mm3_s", "flowrate_sigma_mm3_s", "nozzle_outer_width_mm", "orifice_area_mm2",
+    "inner_orifice_diameter_mm", "inner_orifice_area_mm2",
+)
+_MOTION = ("safe_approach_height_mm", "path_speed_limit_mm_s", "orientation_speed_limit_deg_s")
+
+
+def parse_cell(doc: dict, source: str = "cell.toml") -> Cell:
+    """Validate a parsed cell document (the dict tomllib returns) into a Cell.
+
+    Raises CellFileError naming ``source`` and the key on any missing, ill-typed, unknown or
+    contradictory entry.
+    """
+    rd = _Reader(source)
+    rd.only(doc, "", _TOP)
+    fmt = rd.string(doc, "format", "")
+    if fmt != FORMAT:
+        rd.fail("format", f"expected \"{FORMAT}\", got {json.dumps(fmt)}")
+    if "version" not in doc:
+        rd.fail("version", "missing key (expected an integer)")
+    version = doc["version"]
+    if isinstance(version, bool) or not isinstance(version, int):
+        rd.fail("version", f"expected an integer, got {_kind(version)}")
+    if version != VERSION:
+        rd.fail("version", f"unsupported version {version} (this bimadapt reads version {VERSION})")
+    name = rd.string(doc, "name", "")
+    description = rd.string(doc, "description", "", default="", required=False)
+
+    # robots
+    if "robots" not in doc:
+        rd.fail("robots", "missing (expected one or more [[robots]] tables)")
+    raw_robots = doc["robots"]
+    if not isinstance(raw_robots, list) or not raw_robots or not all(isinstance(r, dict) for r in raw_robots):
+        rd.fail("robots", "expected one or more [[robots]] tables")
+    robots: list[Robot] = []
+    for i, r in enumerate(raw_robots):
+        rname = rd.string(r, "name", f"robots[{i}]")
+        if not rname.strip():
+            rd.fail(f"robots[{i}].name", "must not be empty")
+        path = f"robots.{rname}"
+        if any(x.name == rname for x in robots):
+            rd.fail(f"robots[{i}].name", f"duplicate robot name '{rname}'")
+        rd.only(r, path, _ROBOT)
+        robots.append(
+            Robot(
+                name=rname,
+                model=rd.string(r, "model", path),
+                base=rd.frame_ref(r, "base", path, BASE_NUMBERS, "BASE_DATA"),
+                tool=rd.frame_ref(r, "tool", path, TOOL_NUMBERS, "TOOL_DATA"),
+                speed_at_100_percent_mm_s=rd.number(r, "speed_at_100_percent_mm_s", path, positive=True),
+                registration=rd.frame(r["registration"], f"{path}.registration") if "registration" in r else None,
+            )
+        )
+    names = [r.name for r in robots]
+
+    def known(doc_, key, path):
+        v = rd.string(doc_, key, path)
+        if v not in names:
+            rd.fail(f"{path}.{key}", f"unknown robot '{v}' (robots: {', '.join(names)})")
+        return v
+
+    # sensor
+    s = rd.table(doc, "sensor", "", _SENSOR)
+    profiler = rd.string(s, "profiler", "sensor")
+    if profiler not in PRESETS:
+        rd.fail("sensor.profiler", f"unknown profiler '{profiler}' (known: {', '.join(sorted(PRESETS))})")
+    if "mount" not in s:
+        rd.fail("sensor.mount", "missing key (expected the hand-eye frame table {x, y, z, a, b, c})")
+    mount = rd.frame(s["mount"], "sensor.mount")
+    sensor = SensorMount(robot=known(s, "robot", "sensor"), profiler=profiler, mount=mount)
+
+    # dispenser
+    dispenser = None
+    d = rd.table(doc, "dispenser", "", _DISPENSER, required=False)
+    if d is not None:
+        p = "dispenser"
+        pressure = None
+        scales = [k for k in ("psi_per_unit", "psi_per_volt") if k in d]
+        if "pressure_output" in d:
+            number = rd.integer(d, "pressure_output", p, ANALOG_OUTPUTS)
+            if len(scales) != 1:
+                rd.fail(f"{p}.pressure_output", "needs exactly one of psi_per_unit and psi_per_volt")
+            scale = rd.number(d, scales[0], p, positive=True)
+            pressure = PressureOutput(number, scale if scales[0] == "psi_per_unit" else scale * ANOUT_VOLTS_PER_UNIT)
+        elif scales:
+            rd.fail(f"{p}.{scales[0]}", "a pressure scaling without pressure_output")
+        dispenser = CellDispenser(
+            robot=known(d, "robot", p),
+            on_output=rd.integer(d, "on_output", p, DIGITAL_OUTPUTS),
+            operating_pressure_psi=rd.number(d, "operating_pressure_psi", p, positive=True),
+            pressure=pressure,
+            flowrate_model=rd.string(d, "flowrate_model", p, default="", required=False),
+            **{
+                k: rd.number(d, k, p, required=False, positive=True)
+                for k in (
+                    "flowrate_mm3_s", "flowrate_sigma_mm3_s", "nozzle_outer_width_mm", "orifice_area_mm2",
+                    "inner_orifice_diameter_mm", "inner_orifice_area_mm2",
+                )
+            },
+        )
+        if pressure is not None:
+            try:
+                pressure.value_for(dispenser.operating_pressure_psi)
+            except ValueError as e:
+                rd.fail(f"{p}.operating_pressure_psi", str(e))
+        if dispenser.robot != sensor.robot:
+            for rname in (sensor.robot, dispenser.robot):
+                if next(r for r in robots if r.name == rname).registration is None:
+                    rd.fail(
+                        f"robots.{rname}.registration",
+                        f"missing: the sensor (on '{sensor.robot}') and the dispenser (on '{dispenser.robot}') "
+                        "are on different robots, so each needs its registration in the cell world",
+                    )
+
+    # motion
+    m = rd.table(doc, "motion", "", _MOTION, required=False) or {}
+    dm = MotionLimits()
+    motion = MotionLimits(
+        **{k: rd.number(m, k, "motion", default=getattr(dm, k), required=False, positive=True) for k in _MOTION}
+    )
+    return Cell(name, tuple(robots), sensor, dispenser, motion, description, source)
+
+
+def load_cell(path) -> Cell:
+    """Load and validate a robot cell file (TOML). Raises CellFileError naming the file and key."""
+    source = str(path)
+    p = Path(path)
+    if not p.exists():
+        raise CellFileError(f"{source}: cell file not found")
+    if not p.is_file():
+        raise CellFileError(f"{source}: not a file")
+    try:
+        with p.open("rb") as f:
+            doc = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise CellFileError(f"{source}: TOML syntax error: {' '.join(str(e).split())}") from None
+    except UnicodeDecodeError:
+        raise CellFileError(f"{source}: not a UTF-8 text file") from None
+    except OSError as e:
+        raise CellFileError(f"{source}: cannot read: {e.strerror}") from None
+    return parse_cell(doc, source)
+
+
+def default_cell_path() -> Path:
+    """The shipped sample cell, core/bimadapt/data/cells/dissertation_kr120.toml."""
+    return Path(str(resources.files("bimadapt") / "data" / "cells" / DEFAULT_CELL))
+
+
+def default_cell() -> Cell:
+    """The dissertation's cell (seed 4.4): two KUKA KR120, Gocator 2350 on one, caulk on the other."""
+    return load_cell(default_cell_path())
+
+
+def summary(cell: Cell) -> str:
+    """A few human-readable lines describing ``cell`` (for a `bimadapt cell` check command)."""
+
+    def ref(r: FrameRef, kind: str) -> str:
+        if r.is_number:
+            return f"{kind}_DATA[{r.number}]"
+        f = r.frame
+        return f"{{X {f.x:g}, Y {f.y:g}, Z {f.z:g}, A {f.a:g}, B {f.b:g}, C {f.c:g}}}"
+
+    lines = [f"cell {cell.name}" + (f": {cell.description}" if cell.description else "")]
+    for r in cell.robots:
+        holders = (("sensor", cell.sensor.robot), ("dispenser", cell.dispenser and cell.dispenser.robot))
+        carries = [what for what, who in holders if who == r.name]
+        reg = ref(FrameRef(frame=r.registration), "") if r.registration else "identity"
+        lines.append(
+            f"  robot {r.name} ({r.model}): base {ref(r.base, 'BASE')}, tool {ref(r.tool, 'TOOL')}, "
+            f"registration {reg}, {r.speed_at_100_percent_mm_s:g} mm/s at 100 %"
+            + (f", carries the {' and '.join(carries)}" if carries else "")
+        )
+    mount = ref(FrameRef(frame=cell.sensor.mount), "")
+    lines.append(f"  sensor {cell.sensor.profiler} on {cell.sensor.robot}, mount {mount}")
+    d = cell.dispenser
+    if d is not None:
+        p = "pressure set by hand"
+        if d.pressure:
+            p = f"$ANOUT[{d.pressure.number}] at {d.pressure.psi_per_unit:g} psi/unit"
+        lines.append(f"  dispenser on {d.robot}: $OUT[{d.on_output}], {p}, {d.operating_pressure_psi:g} psi")
+    m = cell.motion
+    lines.append(
+        f"  motion: approach {m.safe_approach_height_mm:g} mm, path <= {m.path_speed_limit_mm_s:g} mm/s, "
+        f"orientation <= {m.orientation_speed_limit_deg_s:g} deg/s"
+    )
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# writing
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, Frame):
+        return "{ " + ", ".join(f"{k} = {getattr(v, k)!r}" for k in _FRAME_KEYS) + " }"
+    if isinstance(v, FrameRef):
+        return str(v.number) if v.is_number else _toml_value(v.frame)
+    raise TypeError(f"cannot write {type(v).__name__} to a cell file")
+
+
+def dump_cell(cell: Cell) -> str:
+    """The cell as TOML text that ``load_cell`` reads back to an equal Cell."""
+    out = [f"format = {_toml_value(FORMAT)}", f"version = {VERSION}", f"name = {_toml_value(cell.name)}"]
+    if cell.description:
+        out.append(f"description = {_toml_value(cell.description)}")
+    out += ["", "[motion]"]
+    out += [f"{k} = {_toml_value(getattr(cell.motion, k))}" for k in _MOTION]
+    for r in cell.robots:
+        out += ["", "[[robots]]", f"name = {_toml_value(r.name)}", f"model = {_toml_value(r.model)}"]
+        out += [f"base = {_toml_value(r.base)}", f"tool = {_toml_value(r.tool)}"]
+        if r.registration is not None:
+            out.append(f"registration = {_toml_value(r.registration)}")
+        out.append(f"speed_at_100_percent_mm_s = {_toml_value(r.speed_at_100_percent_mm_s)}")
+    s = cell.sensor
+    out += ["", "[sensor]", f"robot = {_toml_value(s.robot)}", f"profiler = {_toml_value(s.profiler)}",
+            f"mount = {_toml_value(s.mount)}"]
+    d = cell.dispenser
+    if d is not None:
+        out += ["", "[dispenser]", f"robot = {_toml_value(d.robot)}", f"on_output = {d.on_output}"]
+        if d.pressure is not None:
+            out += [f"pressure_output = {d.pressure.number}", f"psi_per_unit = {_toml_value(d.pressure.psi_per_unit)}"]
+        out.append(f"operating_pressure_psi = {_toml_value(d.operating_pressure_psi)}")
+        if d.flowrate_model:
+            out.append(f"flowrate_model = {_toml_value(d.flowrate_model)}")
+        for k in ("flowrate_mm3_s", "flowrate_sigma_mm3_s", "nozzle_outer_width_mm", "orifice_area_mm2",
+                  "inner_orifice_diameter_mm", "inner_orifice_area_mm2"):
+            if getattr(d, k) is not None:
+                out.append(f"{k} = {_toml_value(getattr(d, k))}")
+    return "\n".join(out) + "\n"
+
+
+def write_cell(cell: Cell, path) -> Path:
+    """Write ``cell`` to ``path`` (TOML) through a temporary file and a rename."""
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    except OSError as e:
+        raise OutputError(f"{path}: cannot write: {e.strerror}") from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(dump_cell(cell))
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
