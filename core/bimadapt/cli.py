@@ -116,6 +116,40 @@ def _cmd_scan_import(args) -> int:
     return EXIT_OK
 
 
+def _cmd_simulate(args) -> int:
+    from .atomic import write_text
+    from .model import load_model
+    from .sense.plan import PlanOptions
+    from .sense.scanfile import truth_path, write_scan
+    from .sense.scenario import simulate_joint
+
+    scene = load_model(args.model)
+    joint = scene.joint(args.joint) if args.joint else _only_joint(scene, args.model)
+    run = simulate_joint(scene, joint, args.as_built, _sensor(args.sensor), condition=args.condition,
+                         seed=args.seed, plan_options=PlanOptions(step_mm=args.step))
+    write_scan(run.sim.scan, args.output)
+    write_text(truth_path(args.output), json.dumps(run.truth_json(str(args.model)), indent=1) + "\n")
+    scan = run.sim.scan
+    print(f"{args.output}: {scan.n_profiles} profiles, {scan.n_points} points of joint {joint.id} "
+          f"({args.as_built}, {args.sensor}, {args.condition}, seed {args.seed}); truth in {truth_path(args.output)}")
+    return EXIT_OK
+
+
+def _only_joint(scene, path):
+    from .errors import UnknownJointError
+
+    if len(scene.joints) != 1:
+        raise UnknownJointError(f"{path}: holds {len(scene.joints)} joints; name one with --joint")
+    return next(iter(scene.joints.values()))
+
+
+def _cmd_cell(args) -> int:
+    from .model.cell import load_cell, summary
+
+    print(summary(load_cell(args.cell)))
+    return EXIT_OK
+
+
 def _sensor(name):
     from .errors import BimAdaptError
     from .sense.profiler import preset
@@ -139,6 +173,23 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("model", metavar="MODEL")
     j.add_argument("--json", action="store_true", help="machine-readable output")
     j.set_defaults(func=_cmd_joints)
+
+    si = sub.add_parser("simulate", help="simulate a scan of a joint over an as-built, with ground truth")
+    si.add_argument("model", metavar="MODEL")
+    si.add_argument("--joint", default=None, help="joint id (default: the model's only joint)")
+    si.add_argument("--as-built", required=True, metavar="NAME|SPEC.json",
+                    help="straight, left-right, up-down, roll, narrow-wide, virtual-joint, random-joint, door-frame, "
+                         "or a SPEC.json")
+    si.add_argument("--sensor", default="gocator2350", help="gocator2350 | hokuyo-urg04lx")
+    si.add_argument("--condition", default="ideal", help="ideal | realistic")
+    si.add_argument("--seed", type=int, default=0)
+    si.add_argument("--step", type=float, default=None, help="profile spacing, mm (default: the joint's metadata)")
+    si.add_argument("-o", "--output", required=True, metavar="SCAN.npz")
+    si.set_defaults(func=_cmd_simulate)
+
+    ce = sub.add_parser("cell", help="check a robot cell file and summarise it")
+    ce.add_argument("cell", metavar="CELL.toml")
+    ce.set_defaults(func=_cmd_cell)
 
     sc = sub.add_parser("scan", help="look at, convert and import scans")
     scs = sc.add_subparsers(dest="scan_command", required=True)

@@ -1,0 +1,143 @@
+"""A sensing scenario: a designed joint, what is really there (an as-built), a profiler and a
+condition, giving a simulated scan with its ground truth.
+
+The as-built generators build their scenes around the designs of the dissertation's experiments;
+``place_on_joint`` moves an as-built rigidly so that its designed joint frame lands on the model's
+joint frame, so a generator applies to a model wherever its joint sits. Objects of the model that
+the as-built does not contain (a background wall, say) are taken as built as designed.
+
+Example::
+
+    from bimadapt.model import load_model
+    from bimadapt.sense.scenario import simulate_joint
+    scene = load_model("ifc_samples/specimen_butt_joint.ifc")
+    joint = next(iter(scene.joints.values()))
+    run = simulate_joint(scene, joint, "left-right", "gocator2350", condition="realistic", seed=1)
+    run.sim.scan.n_profiles, run.truth.width_mm[:3]
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AsBuiltSpecError, BimAdaptError
+from ..frames import invert, transform_points
+from ..model.scene import Joint, Scene
+from . import asbuilt as AB
+from .plan import CollectionPlan, PlanOptions, collection_plan
+from .profiler import ProfilerSpec, preset
+from .simulate import SimulatedScan, conditions, simulate_scan
+
+
+@dataclass(frozen=True, eq=False)
+class ScenarioRun:
+    """A simulated scan of one joint, with the as-built it saw and the truth at every profile."""
+
+    joint: Joint
+    asbuilt: AB.AsBuilt
+    plan: CollectionPlan
+    sim: SimulatedScan
+    truth: AB.JointTruth
+
+    def truth_json(self, model: str = "") -> dict:
+        """NAME.truth.json: the as-built, the truth at the plan's stations and the simulation."""
+        return {
+            "format": "bimadapt-truth",
+            "version": 1,
+            "units": "mm",
+            "frame": "robot (the world as the robot believes it)",
+            "model": model,
+            "joint": self.joint.id,
+            "sensor": self.plan.spec.name,
+            "stations_mm": self.plan.stations_mm.tolist(),
+            "profiles": self.truth.to_json(),
+            "asbuilt": self.asbuilt.to_json(),
+            "simulation": self.sim.truth_dict(),
+        }
+
+
+def place_on_joint(ab: AB.AsBuilt, joint: Joint) -> AB.AsBuilt:
+    """Move ``ab`` rigidly so that its designed joint frame coincides with ``joint``'s."""
+    if ab.T_world_joint is None:
+        raise AsBuiltSpecError(f"as-built '{ab.name}': has no joint, so it cannot be placed on joint {joint.id}")
+    T = joint.T_world_joint @ invert(ab.T_world_joint)
+    if np.allclose(T, np.eye(4), atol=1e-12):
+        return ab
+    meshes = {k: (transform_points(T, v), f) for k, (v, f) in ab.meshes.items()}
+    poses = {k: T @ P for k, P in ab.object_poses.items()}
+    curves = None if ab._curves is None else AB._MovedCorners(ab._curves, T)
+    sensor = None if ab.T_world_sensor is None else T @ ab.T_world_sensor
+    return replace(ab, meshes=meshes, object_poses=poses, _curves=curves, T_world_joint=T @ ab.T_world_joint,
+                   T_world_sensor=sensor)
+
+
+def _accepts(fn, name: str) -> bool:
+    try:
+        return name in inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def as_built_for(scene: Scene, joint: Joint, as_built, seed: int = 0) -> AB.AsBuilt:
+    """The as-built named ``as_built`` (a generator name, or a SPEC.json path / dict) for ``joint``."""
+    if isinstance(as_built, (dict, Path)) or (isinstance(as_built, str) and as_built.lower().endswith(".json")):
+        ab = AB.asbuilt_from_spec(as_built)
+    else:
+        if as_built not in AB.GENERATORS:
+            raise AsBuiltSpecError(f"unknown as-built '{as_built}' (known: {', '.join(sorted(AB.GENERATORS))}, or a SPEC.json)")
+        fn = AB.GENERATORS[as_built]
+        params = {}
+        if _accepts(fn, "seed"):
+            params["seed"] = seed
+        if _accepts(fn, "a_id"):
+            params.update(a_id=joint.workpiece_a, b_id=joint.workpiece_b)
+        if as_built == "door-frame":
+            params.update(_door_params(scene, joint))
+        ab = AB.generate(as_built, **params)
+    if ab.T_world_joint is not None:
+        ab = place_on_joint(ab, joint)
+    return _with_design_extras(ab, scene, joint)
+
+
+def _door_params(scene: Scene, joint: Joint) -> dict:
+    from ..decompose.section import JointDecomposition
+
+    sec = JointDecomposition(scene, joint).section_at(0.5 * joint.length_mm)
+    sections = {}
+    for role, oid in (("a", joint.workpiece_a), ("b", joint.workpiece_b)):
+        closed = [p for p, c in zip(sec.polylines[oid], sec.closed[oid]) if c]
+        if not closed:
+            raise BimAdaptError(f"{scene.source}: workpiece {oid} has no closed section to build a door frame from")
+        sections[oid] = max(closed, key=len)
+    return {"sections": sections, "T_world_joint": joint.T_world_joint, "design_corners": joint.corners,
+            "length_mm": joint.length_mm}
+
+
+def _with_design_extras(ab: AB.AsBuilt, scene: Scene, joint: Joint) -> AB.AsBuilt:
+    """Add the model's objects that the as-built lacks, as designed (a wall behind the joint)."""
+    if any(r == "background" for r in ab.roles.values()):
+        return ab
+    extra = {o.id: (o.vertices, o.faces) for o in scene.others(joint) if o.id not in ab.meshes}
+    if not extra:
+        return ab
+    return replace(ab, meshes={**ab.meshes, **extra}, roles={**ab.roles, **{k: "background" for k in extra}})
+
+
+def simulate_joint(scene: Scene, joint: Joint, as_built, sensor, condition: str = "ideal", seed: int = 0,
+                   plan_options: PlanOptions = PlanOptions()) -> ScenarioRun:
+    """Simulate the data collection plan of ``joint`` over the as-built ``as_built``.
+
+    sensor : a ProfilerSpec or a preset name; condition : 'ideal' | 'realistic'; one seed drives the
+    as-built's random draws and the simulation's.
+    """
+    spec = sensor if isinstance(sensor, ProfilerSpec) else preset(sensor)
+    cond = conditions(condition)
+    ab = as_built_for(scene, joint, as_built, seed=seed)
+    plan = collection_plan(joint, spec, plan_options)
+    sim = simulate_scan(ab.meshes, spec, plan.poses, conditions=cond, seed=seed)
+    truth = ab.truth_at(plan.stations_mm, depth_to_width=joint.fill.depth_to_width) if ab.has_joint else None
+    return ScenarioRun(joint=joint, asbuilt=ab, plan=plan, sim=sim, truth=truth)
