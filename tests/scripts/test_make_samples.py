@@ -62,12 +62,14 @@ def test_every_sample_loads_with_one_joint_in_millimetres(path):
     a, b = scene.workpieces(joint)
     assert len(a.faces) and len(b.faces)
     # the designed corners lie on (or within 0.01 mm of) the workpieces' surfaces
-    import trimesh
+    import numpy as np
+    import open3d as o3d
 
     pts = joint.corners_world(0.5 * joint.length_mm)
     for obj, corners in ((a, pts[:2]), (b, pts[2:])):
-        mesh = trimesh.Trimesh(obj.vertices, obj.faces, process=False)
-        _, dist, _ = trimesh.proximity.closest_point(mesh, corners)
+        rc = o3d.t.geometry.RaycastingScene()
+        rc.add_triangles(o3d.core.Tensor(obj.vertices.astype(np.float32)), o3d.core.Tensor(obj.faces.astype(np.uint32)))
+        dist = rc.compute_distance(o3d.core.Tensor(corners.astype(np.float32))).numpy()
         assert dist.max() < 0.01, (path.name, obj.name, dist)
 
 
