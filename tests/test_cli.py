@@ -66,3 +66,27 @@ def test_the_console_script_is_installed():
     exe = Path(sys.executable).with_name("bimadapt")
     r = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.startswith("bimadapt ")
+
+
+def test_the_public_api_names_resolve():
+    import bimadapt
+
+    for name in bimadapt.__all__:
+        assert getattr(bimadapt, name) is not None, name
+
+
+def test_checking_the_shipped_robot_cell(capsys):
+    assert main(["cell", str(ROOT / "core" / "bimadapt" / "data" / "cells" / "dissertation_kr120.toml")]) == 0
+    assert "KR120" in capsys.readouterr().out
+
+
+def test_a_broken_robot_cell_gets_exit_2(tmp_path, capsys):
+    p = tmp_path / "cell.toml"
+    p.write_text("[robots.a\nmodel = 1\n")
+    assert main(["cell", str(p)]) == 2
+    assert "cell.toml" in capsys.readouterr().err
+
+
+def test_listing_joints_says_whether_the_kinematic_chain_alone_would_do(capsys):
+    assert main(["joints", str(SPECIMEN)]) == 0
+    assert "kinematic chain alone (eq 3.2)" in capsys.readouterr().out

@@ -18,7 +18,7 @@ EXIT_INTERNAL = 3
 
 
 def _cmd_validate(args) -> int:
-    from .model.validate import validate_model
+    from . import validate_model
 
     worst = EXIT_OK
     for path in args.models:
@@ -30,17 +30,21 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_joints(args) -> int:
-    from .model import load_model
+    from . import load_model
 
     scene = load_model(args.model)
     rows = []
     for jid, j in sorted(scene.joints.items(), key=lambda kv: kv[1].name):
         a, b = scene.workpieces(j)
+        chain = j.uncertainty.kinematic_chain_check(j.process)
         rows.append({
             "id": jid, "name": j.name, "kind": j.kind, "preparation": j.preparation,
             "gap_width_mm": j.gap_width_mm, "gap_depth_mm": j.gap_depth_mm, "length_mm": j.length_mm,
             "workpiece_a": {"id": a.id, "name": a.name}, "workpiece_b": {"id": b.id, "name": b.name},
             "work_type": j.fill.work_type,
+            "kinematic_chain": {"position_sigma_mm": chain.position_sigma_mm,
+                                "orientation_sigma_deg": chain.orientation_sigma_deg,
+                                "meets_process_tolerances": chain.sufficient},
         })
     if args.json:
         print(json.dumps({"model": str(args.model), "joints": rows}, indent=2))
@@ -51,11 +55,15 @@ def _cmd_joints(args) -> int:
               f"{r['gap_depth_mm']:g} mm, {r['length_mm']:g} mm long, {r['work_type']}")
         print(f"      A: {r['workpiece_a']['name']} ({r['workpiece_a']['id']})   "
               f"B: {r['workpiece_b']['name']} ({r['workpiece_b']['id']})")
+        k = r["kinematic_chain"]
+        print(f"      kinematic chain alone (eq 3.2): {k['position_sigma_mm']:.1f} mm / {k['orientation_sigma_deg']:.2f} deg"
+              f" 1-sigma: {'meets' if k['meets_process_tolerances'] else 'does not meet'} the process tolerances"
+              + ("" if k["meets_process_tolerances"] else ", so the robot must sense the joint"))
     return EXIT_OK
 
 
 def _cmd_demo(args) -> int:
-    from .demo import run_demo
+    from . import run_demo
 
     summary = run_demo(out_dir=Path(args.out), model=args.model, joint_id=args.joint)
     if args.json:
@@ -66,13 +74,13 @@ def _cmd_demo(args) -> int:
 
 
 def _read_any_scan(path):
-    from .sense.scanfile import read_profiles_csv, read_scan
+    from . import read_profiles_csv, read_scan
 
     return read_profiles_csv(path) if str(path).lower().endswith(".csv") else read_scan(path)
 
 
 def _cmd_scan_show(args) -> int:
-    from .sense.preview import show_scan
+    from . import show_scan
 
     scan = _read_any_scan(args.scan)
     out = show_scan(scan, args.out, profile=args.profile)
@@ -82,7 +90,7 @@ def _cmd_scan_show(args) -> int:
 
 
 def _cmd_scan_convert(args) -> int:
-    from .sense.scanfile import write_point_cloud, write_profiles_csv, write_scan
+    from . import write_point_cloud, write_profiles_csv, write_scan
 
     scan = _read_any_scan(args.input)
     suffix = Path(args.output).suffix.lower()
@@ -93,7 +101,7 @@ def _cmd_scan_convert(args) -> int:
     elif suffix in (".ply", ".pcd"):
         write_point_cloud(scan, args.output)
     else:
-        from .errors import OutputError
+        from . import OutputError
 
         raise OutputError(f"{args.output}: unknown scan format '{suffix}' (use .npz, .csv, .ply or .pcd)")
     print(f"{args.input} -> {args.output}: {scan.n_profiles} profiles, {scan.n_points} points")
@@ -101,10 +109,7 @@ def _cmd_scan_convert(args) -> int:
 
 
 def _cmd_scan_import(args) -> int:
-    from .model import load_model
-    from .sense.plan import PlanOptions, collection_plan
-    from .sense.profiler import preset
-    from .sense.scanfile import SliceOptions, read_point_cloud, write_scan
+    from . import PlanOptions, SliceOptions, collection_plan, load_model, read_point_cloud, write_scan
 
     scene = load_model(args.model)
     joint = scene.joint(args.joint)
@@ -117,11 +122,7 @@ def _cmd_scan_import(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from .atomic import write_text
-    from .model import load_model
-    from .sense.plan import PlanOptions
-    from .sense.scanfile import truth_path, write_scan
-    from .sense.scenario import simulate_joint
+    from . import PlanOptions, load_model, simulate_joint, truth_path, write_scan, write_text
 
     scene = load_model(args.model)
     joint = scene.joint(args.joint) if args.joint else _only_joint(scene, args.model)
@@ -136,7 +137,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _only_joint(scene, path):
-    from .errors import UnknownJointError
+    from . import UnknownJointError
 
     if len(scene.joints) != 1:
         raise UnknownJointError(f"{path}: holds {len(scene.joints)} joints; name one with --joint")
@@ -144,15 +145,14 @@ def _only_joint(scene, path):
 
 
 def _cmd_cell(args) -> int:
-    from .model.cell import load_cell, summary
+    from . import cell_summary, load_cell
 
-    print(summary(load_cell(args.cell)))
+    print(cell_summary(load_cell(args.cell)))
     return EXIT_OK
 
 
 def _sensor(name):
-    from .errors import BimAdaptError
-    from .sense.profiler import preset
+    from . import BimAdaptError, profiler_preset as preset
 
     try:
         return preset(name)
