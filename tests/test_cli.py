@@ -90,3 +90,18 @@ def test_a_broken_robot_cell_gets_exit_2(tmp_path, capsys):
 def test_listing_joints_says_whether_the_kinematic_chain_alone_would_do(capsys):
     assert main(["joints", str(SPECIMEN)]) == 0
     assert "kinematic chain alone (eq 3.2)" in capsys.readouterr().out
+
+
+def test_outputs_get_ordinary_permissions_not_private_temp_file_ones(tmp_path):
+    import os
+    import stat
+
+    from bimadapt.atomic import write_text
+
+    mask = os.umask(0o022)
+    try:
+        p = write_text(tmp_path / "x.txt", "hello")
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o644
+    assert [q.name for q in tmp_path.iterdir()] == ["x.txt"]

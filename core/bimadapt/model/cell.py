@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -638,17 +636,8 @@ def dump_cell(cell: Cell) -> str:
 
 def write_cell(cell: Cell, path) -> Path:
     """Write ``cell`` to ``path`` (TOML) through a temporary file and a rename."""
+    from ..atomic import write_text
+
     path = Path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    except OSError as e:
-        raise OutputError(f"{path}: cannot write: {e.strerror}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(dump_cell(cell))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text(path, dump_cell(cell))
     return path

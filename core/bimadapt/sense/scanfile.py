@@ -32,8 +32,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import warnings
 import zipfile
 from dataclasses import dataclass, field
@@ -41,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path, write_with
 from ..errors import ScanFileError
 from ..tolerance import TOL
 
@@ -281,38 +280,14 @@ class Scan:
 
 
 def _atomic_write(path: Path, write) -> None:
-    """Call ``write(file_object)`` on a temporary file beside ``path``, fsync, rename over ``path``.
-
-    A failure leaves ``path`` untouched and no temporary file behind.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Call ``write(file_object)`` on a temporary file beside ``path``, then rename it over ``path``."""
+    write_with(path, write)
 
 
 def _atomic_write_named(path: Path, write_to_name) -> None:
     """Like _atomic_write for writers that need a file name with ``path``'s suffix (open3d)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
-    try:
-        write_to_name(tmp)
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        write_to_name(str(tmp))
 
 
 def _check_out_dir(path: Path) -> Path:
