@@ -45,5 +45,9 @@ class AsBuiltSpecError(BimAdaptError):
     """An as-built spec (SPEC.json) that is missing, malformed or names an unknown generator/parameter."""
 
 
+class CalibrationFileError(BimAdaptError):
+    """A calibration CSV file that is missing, lacks a column or holds a bad value."""
+
+
 class OutputError(BimAdaptError):
     """An output that cannot be written (unwritable folder, refusing to overwrite an input)."""
