@@ -151,6 +151,21 @@ def _cmd_cell(args) -> int:
     return EXIT_OK
 
 
+def _cmd_bench(args) -> int:
+    from .bench import run_bench, summary_lines, write_json
+    from .demo import ROOT
+
+    def progress(k, n, rec):
+        print(f"[{k}/{n}] {rec['case']} {rec['method']}: {rec['profiles_fitted']}/{rec['profiles']} fitted, "
+              f"position mean {rec['position_mean_mm']:.4f} mm", file=sys.stderr)
+
+    report = run_bench(ROOT, quick=args.quick, progress=progress)
+    print("\n".join(summary_lines(report)))
+    if args.json:
+        write_json(report, args.json)
+    return EXIT_OK
+
+
 def _sensor(name):
     from . import BimAdaptError, profiler_preset as preset
 
@@ -190,6 +205,11 @@ def build_parser() -> argparse.ArgumentParser:
     ce = sub.add_parser("cell", help="check a robot cell file and summarise it")
     ce.add_argument("cell", metavar="CELL.toml")
     ce.set_defaults(func=_cmd_cell)
+
+    be = sub.add_parser("bench", help="accuracy and speed benchmark of the modelling stage (seeded cases)")
+    be.add_argument("--quick", action="store_true", help="a short run: fewer specimens")
+    be.add_argument("--json", default=None, metavar="PATH", help="write the records as JSON")
+    be.set_defaults(func=_cmd_bench)
 
     sc = sub.add_parser("scan", help="look at, convert and import scans")
     scs = sc.add_subparsers(dest="scan_command", required=True)

@@ -85,7 +85,15 @@ def _accepts(fn, name: str) -> bool:
 def as_built_for(scene: Scene, joint: Joint, as_built, seed: int = 0) -> AB.AsBuilt:
     """The as-built named ``as_built`` (a generator name, or a SPEC.json path / dict) for ``joint``."""
     if isinstance(as_built, (dict, Path)) or (isinstance(as_built, str) and as_built.lower().endswith(".json")):
-        ab = AB.asbuilt_from_spec(as_built)
+        spec = as_built
+        if not isinstance(spec, dict):
+            spec = _read_spec(spec)
+        fn = AB.GENERATORS.get(spec.get("generator"))
+        if fn is not None and _accepts(fn, "a_id"):
+            # the as-built's workpieces carry the model's ids unless the spec names them
+            params = {"a_id": joint.workpiece_a, "b_id": joint.workpiece_b, **(spec.get("params") or {})}
+            spec = {**spec, "params": params}
+        ab = AB.asbuilt_from_spec(spec)
     else:
         if as_built not in AB.GENERATORS:
             raise AsBuiltSpecError(f"unknown as-built '{as_built}' (known: {', '.join(sorted(AB.GENERATORS))}, or a SPEC.json)")
@@ -101,6 +109,20 @@ def as_built_for(scene: Scene, joint: Joint, as_built, seed: int = 0) -> AB.AsBu
     if ab.T_world_joint is not None:
         ab = place_on_joint(ab, joint)
     return _with_design_extras(ab, scene, joint)
+
+
+def _read_spec(path) -> dict:
+    import json
+
+    try:
+        spec = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise AsBuiltSpecError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise AsBuiltSpecError(f"{path}: not a readable JSON spec ({exc})") from None
+    if not isinstance(spec, dict):
+        raise AsBuiltSpecError(f"{path}: the spec must be a JSON object")
+    return spec
 
 
 def _door_params(scene: Scene, joint: Joint) -> dict:

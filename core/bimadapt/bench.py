@@ -1,0 +1,200 @@
+"""``bimadapt bench``: the accuracy and speed benchmark of the modelling stage, on seeded data that
+follows the dissertation's protocols (seed 3.6 and 4.4).
+
+Cases (one record per case and method; all errors in the robot's frame, against the simulation's
+ground truth):
+- virtual-joint: the randomized virtual joint of 3.6.2.1, Hokuyo, 83 slices 250 mm below the sensor;
+- physical-joint-replica: the same kind of joint (89 slices, 9 transition slices, 3.6.2.3) with a
+  background board 51 mm behind it, where the seed's GRCSM failed (Table 3.5, max 72 mm);
+- specimen/NAME and specimen-realistic/NAME: the five specimens of 4.4.3, Gocator at 500 mm,
+  51 profiles, "ideal" and "realistic" conditions;
+- specimen-background/NAME and specimen-cable/NAME: with a background 51 mm behind, and with a cable
+  lying across the joint (not in the BIM).
+
+Record keys are documented in README.md ("Benchmark"). The floor of the gap-centre error is that
+of an ideal edge locator given the point spacing d: each edge found to +-d/2 (uniform), the centre
+(the mean of two edges) to a triangular error of mean |e| = d/6.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .frames import invert
+
+SPECIMENS = ("straight", "left-right", "up-down", "roll", "narrow-wide")
+METHODS = ("default",)
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    condition: str
+    model: str
+    as_built: object
+    sensor: str
+    seed: int = 0
+    plan: dict = field(default_factory=dict)
+    extra_design_background: bool = False
+    modifiers: tuple = ()
+
+
+def cases(root: Path, quick: bool = False) -> list[Case]:
+    """The benchmark's cases, seeded. ``quick`` keeps one specimen per family."""
+    spec_model = str(root / "ifc_samples" / "specimen_butt_joint.ifc")
+    virt_model = str(root / "ifc_samples" / "virtual_butt_joint.ifc")
+    hokuyo_plan = {"step_mm": 5.0, "standoff_mm": 250.0, "centred": True}
+    out = [
+        Case("virtual-joint", "ideal", virt_model, {"generator": "virtual-joint", "params": {"seed": 7}}, "hokuyo-urg04lx",
+             seed=7, plan=hokuyo_plan),
+        Case("physical-joint-replica", "ideal", virt_model,
+             {"generator": "virtual-joint", "params": {"seed": 11, "options": {"n_slices": 89, "n_transitions": 9}},
+              "modifiers": [{"type": "background", "distance_mm": 51.0}]},
+             "hokuyo-urg04lx", seed=11, plan=hokuyo_plan, extra_design_background=True),
+    ]
+    names = SPECIMENS[:2] if quick else SPECIMENS
+    for i, n in enumerate(names):
+        out.append(Case(f"specimen/{n}", "ideal", spec_model, n, "gocator2350", seed=100 + i))
+    for i, n in enumerate(names):
+        out.append(Case(f"specimen-realistic/{n}", "realistic", spec_model, n, "gocator2350", seed=200 + i))
+    for i, n in enumerate(names[:1] if quick else names):
+        out.append(Case(f"specimen-background/{n}", "ideal", spec_model,
+                        {"generator": n, "params": {"seed": 300 + i}, "modifiers": [{"type": "background", "distance_mm": 51.0}]},
+                        "gocator2350", seed=300 + i, extra_design_background=True))
+        out.append(Case(f"specimen-cable/{n}", "ideal", spec_model,
+                        {"generator": n, "params": {"seed": 400 + i}, "modifiers": [{"type": "cable"}]},
+                        "gocator2350", seed=400 + i))
+    return out
+
+
+def _design_scene(case: Case, scene, run_asbuilt):
+    """The design as the robot knows it: the model, plus the background board when the BIM has it."""
+    if not case.extra_design_background:
+        return scene
+    from .model.scene import Workpiece
+
+    objs = dict(scene.objects)
+    for k, role in run_asbuilt.roles.items():
+        if role == "background" and k not in objs:
+            v, f = run_asbuilt.meshes[k]
+            objs[k] = Workpiece(id=k, name=k, type="background", vertices=v, faces=f)
+    return replace(scene, objects=objs)
+
+
+def floor_position_mm(spec, range_mm: float) -> float:
+    """Expected |error| of an ideal gap-centre locator given the point spacing at ``range_mm``."""
+    return spec.x_spacing_at(range_mm) / 6.0
+
+
+def _errors(pj, truth, joint):
+    """Per-profile errors of a PerceivedJoint against a JointTruth, in each profile's scan plane."""
+    P = pj.n_profiles
+    T = pj.poses
+    tc = truth.corners
+    loc = np.einsum("pij,pkj->pki", np.stack([invert(t) for t in T]),
+                    np.concatenate([tc, np.ones((P, 4, 1))], axis=2))[..., [0, 2]]
+    c_true = 0.5 * (loc[:, 0] + loc[:, 2])
+    c_perc = 0.5 * (pj.corners_sensor[:, 0] + pj.corners_sensor[:, 2])
+    t_true = loc[:, 2] - loc[:, 0]
+    that = t_true / np.linalg.norm(t_true, axis=1, keepdims=True)
+    nhat = np.column_stack([-that[:, 1], that[:, 0]])
+    d = c_perc - c_true
+    lateral = np.einsum("pi,pi->p", d, that)
+    depth = np.einsum("pi,pi->p", d, nhat)
+    t_perc = pj.corners_sensor[:, 2] - pj.corners_sensor[:, 0]
+    ang = np.degrees(np.arctan2(t_true[:, 0] * t_perc[:, 1] - t_true[:, 1] * t_perc[:, 0], np.einsum("pi,pi->p", t_true, t_perc)))
+    return {
+        "position": np.linalg.norm(d, axis=1), "lateral": lateral, "depth": depth,
+        "width": pj.geometry.width_opening - truth.width_mm, "area": pj.geometry.area - truth.area_mm2,
+        "angle": ang,
+    }
+
+
+def _stats(x):
+    x = np.asarray(x, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return float("nan"), float("nan"), float("nan")
+    return float(np.mean(np.abs(x))), float(np.std(np.abs(x))), float(np.max(np.abs(x)))
+
+
+def run_case(case: Case, method: str = "default") -> dict:
+    from . import load_model
+    from .pipeline import perceive
+    from .sense.plan import PlanOptions
+    from .sense.profiler import preset
+    from .sense.scenario import simulate_joint
+
+    scene = load_model(case.model)
+    joint = next(iter(scene.joints.values()))
+    spec = preset(case.sensor)
+    if case.sensor.startswith("hokuyo"):
+        spec = spec.with_(half_angle_deg=30.0)
+    run = simulate_joint(scene, joint, case.as_built, spec, condition=case.condition, seed=case.seed,
+                         plan_options=PlanOptions(**case.plan))
+    design = _design_scene(case, scene, run.asbuilt)
+    t0 = time.perf_counter()
+    pj = perceive(design, joint, run.sim.scan, spec=spec)
+    wall = time.perf_counter() - t0
+    truth = run.truth
+    valid = truth.valid
+    fitted = valid & pj.ok
+    e = _errors(pj, truth, joint)
+    gross_limit = 0.5 * joint.gap_width_mm
+    gross = int(np.sum(fitted & (e["position"] > gross_limit)))
+    good = fitted & (e["position"] <= gross_limit)
+    sig = pj.sigma_lateral_mm
+    cov_ok = good & np.isfinite(sig)
+    covered = float(np.mean(np.abs(e["lateral"][cov_ok]) <= 2.0 * sig[cov_ok])) if cov_ok.any() else float("nan")
+    ms = 1000.0 * pj.seconds[valid] if valid.any() else np.array([np.nan])
+    standoff = run.plan.standoff_mm
+    pos = _stats(e["position"][fitted])
+    rec = {
+        "case": case.name, "method": method, "condition": case.condition, "sensor": spec.name, "seed": case.seed,
+        "profiles": int(pj.n_profiles), "profiles_valid": int(valid.sum()), "profiles_fitted": int(fitted.sum()),
+        "no_fit": int(np.sum(valid & ~pj.ok)), "subsampled": False,
+        "ms_per_profile_median": float(np.median(ms)), "ms_per_profile_p95": float(np.percentile(ms, 95)),
+        "seconds_total": wall,
+        "position_mean_mm": pos[0], "position_std_mm": pos[1], "position_max_mm": pos[2],
+        "lateral_mean_mm": _stats(e["lateral"][fitted])[0], "lateral_max_mm": _stats(e["lateral"][fitted])[2],
+        "depth_mean_mm": _stats(e["depth"][fitted])[0], "depth_max_mm": _stats(e["depth"][fitted])[2],
+        "width_mean_mm": _stats(e["width"][fitted])[0], "area_mean_mm2": _stats(e["area"][fitted])[0],
+        "angle_mean_deg": _stats(e["angle"][fitted])[0],
+        "gross_errors": gross, "covered_2sigma": covered,
+        "floor_position_mm": floor_position_mm(spec, standoff),
+    }
+    rec["floor_ratio"] = rec["position_mean_mm"] / rec["floor_position_mm"] if rec["floor_position_mm"] > 0 else float("nan")
+    return rec
+
+
+def run_bench(root: Path, quick: bool = False, methods=METHODS, progress=None) -> dict:
+    results = []
+    todo = [(c, m) for c in cases(root, quick) for m in methods]
+    for k, (c, m) in enumerate(todo):
+        results.append(run_case(c, m))
+        if progress:
+            progress(k + 1, len(todo), results[-1])
+    return {"results": results, "quick": quick}
+
+
+def summary_lines(report: dict) -> list[str]:
+    head = f"{'case':34s} {'method':8s} {'prof':>4s} {'fit':>4s} {'ms med':>7s} {'pos mean':>9s} {'pos max':>8s} " \
+           f"{'lat mean':>9s} {'width':>7s} {'area':>7s} {'gross':>5s} {'cov2s':>6s} {'floor':>6s}"
+    out = [head]
+    for r in report["results"]:
+        out.append(f"{r['case']:34s} {r['method']:8s} {r['profiles']:4d} {r['profiles_fitted']:4d} "
+                   f"{r['ms_per_profile_median']:7.2f} {r['position_mean_mm']:9.4f} {r['position_max_mm']:8.3f} "
+                   f"{r['lateral_mean_mm']:9.4f} {r['width_mean_mm']:7.3f} {r['area_mean_mm2']:7.3f} "
+                   f"{r['gross_errors']:5d} {r['covered_2sigma']:6.2f} {r['floor_position_mm']:6.3f}")
+    return out
+
+
+def write_json(report: dict, path) -> None:
+    from .atomic import write_text
+
+    write_text(path, json.dumps(report, indent=1, allow_nan=True) + "\n")

@@ -1,0 +1,226 @@
+"""The perceived joint, profile by profile: the designed corners moved by the workpiece fits.
+
+For profile i the fit of workpiece A (B) is the in-plane pose that maps A's (B's) designed section
+onto the data; it moves the designed corners p1, p2 (p3, p4), expressed in the profile's scan plane,
+to the perceived ones. Lifted to 3D with the recorded sensor pose they give the joint of eqs
+4.1-4.14 (``joint.profile.profile_geometry``) in the scan's (robot's) frame, with its uncertainty
+propagated from the fits' covariances, and four flags:
+
+- NO_FIT: a workpiece could not be fitted (no data, a scan that does not see the joint);
+- MISMATCH: the fit does not explain the data (residual or inlier share), or the perceived gap is
+  not a gap (closed, inverted, or wider than the search allowed): a gross mismatch;
+- UNCERTAIN: the perception uncertainty (2 sigma) exceeds the process tolerances: the robot must
+  not fill this profile on this evidence;
+- DEVIATION: the as-built deviates from the design beyond the construction tolerances. A quality
+  verdict for the project, never a reason to refuse: adapting to it is the point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..frames import invert
+from ..model.scene import Joint
+from .profile import ProfileGeometry, profile_geometry
+
+NO_FIT, MISMATCH, UNCERTAIN, DEVIATION = 1, 2, 4, 8
+FLAG_NAMES = {NO_FIT: "no fit", MISMATCH: "gross mismatch", UNCERTAIN: "uncertain beyond process tolerances",
+              DEVIATION: "as-built beyond construction tolerances"}
+
+
+@dataclass(frozen=True)
+class PerceptionChecks:
+    """Thresholds of the flags that are not tolerances from the model.
+
+    coverage: the sigma multiple compared with the process tolerances (2 = about 95 %).
+    max_rms_sigmas: a fit whose RMS residual exceeds this many sensor sigmas (plus ``rms_floor_mm``)
+    does not explain its data. min_inlier_share: the least share of a workpiece's points that must
+    support its fit.
+    """
+
+    coverage: float = 2.0
+    max_rms_sigmas: float = 6.0
+    rms_floor_mm: float = 0.05
+    min_inlier_share: float = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class PerceivedJoint:
+    """The joint as perceived at each of P profiles, in the scan's frame (mm, degrees).
+
+    stations_mm : (P,) station of each profile along the designed joint.
+    poses : (P, 4, 4) T_world_sensor. fits : (P, 2, 3) the (x, z, theta) fits of A and B;
+    covariances : (P, 2, 3, 3). corners_sensor : (P, 4, 2) perceived p1..p4 in each scan plane;
+    corners : (P, 4, 3) the same in the world. designed_sensor : (P, 4, 2) the designed corners in each
+    scan plane. geometry : ProfileGeometry over the P profiles (eqs 4.1-4.14, world).
+    sigma_lateral_mm / sigma_depth_mm / sigma_width_mm / sigma_angle_deg : (P,) 1-sigma of the gap
+    centre across and along the opening normal, of the width, and of the opening's angle.
+    deviation_mm / deviation_deg : (P,) as-built gap centre and opening angle against the design.
+    flags : (P,) int bit mask of NO_FIT | MISMATCH | UNCERTAIN | DEVIATION; messages : per profile.
+    rms_mm, inliers, n_points : (P, 2) per workpiece fit.
+    """
+
+    joint_id: str
+    method: str
+    stations_mm: np.ndarray
+    poses: np.ndarray
+    fits: np.ndarray
+    covariances: np.ndarray
+    corners_sensor: np.ndarray
+    corners: np.ndarray
+    designed_sensor: np.ndarray
+    geometry: ProfileGeometry
+    sigma_lateral_mm: np.ndarray
+    sigma_depth_mm: np.ndarray
+    sigma_width_mm: np.ndarray
+    sigma_angle_deg: np.ndarray
+    deviation_mm: np.ndarray
+    deviation_deg: np.ndarray
+    flags: np.ndarray
+    messages: tuple
+    rms_mm: np.ndarray
+    inliers: np.ndarray
+    n_points: np.ndarray
+    seconds: np.ndarray
+
+    @property
+    def n_profiles(self) -> int:
+        return int(len(self.stations_mm))
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(P,) profiles usable for planning: fitted and not a gross mismatch."""
+        return (self.flags & (NO_FIT | MISMATCH)) == 0
+
+    def flag_names(self, i: int) -> list[str]:
+        return [n for f, n in FLAG_NAMES.items() if self.flags[i] & f]
+
+
+def station_of(joint: Joint, T_world_sensor) -> float:
+    """Station (mm) of a scan plane along the designed joint: where the emitter projects on its axis."""
+    T = np.asarray(T_world_sensor)
+    return float((T[:3, 3] - joint.T_world_joint[:3, 3]) @ joint.direction)
+
+
+def designed_corners_in_scan_plane(joint: Joint, T_world_sensor) -> np.ndarray:
+    """(4, 2) the designed corners p1..p4 where the joint crosses the scan plane, sensor (x, z) mm.
+
+    The designed corner lines run along g; each is cut with the sensor's x-z plane.
+    """
+    T = np.asarray(T_world_sensor, dtype=np.float64)
+    n = T[:3, 1]
+    g = joint.direction
+    base = joint.corners_world(0.0)
+    denom = float(g @ n)
+    if abs(denom) < 1e-9:
+        raise ValueError("T_world_sensor: the scan plane is parallel to the joint")
+    s = ((T[:3, 3] - base) @ n) / denom
+    pts = base + s[:, None] * g
+    local = (invert(T) @ np.column_stack([pts, np.ones(4)]).T).T
+    return local[:, [0, 2]]
+
+
+def _corner_cov(pose, cov, p) -> np.ndarray:
+    """(2, 2) covariance of R p + t for pose (x, z, theta deg), cov (3, 3) over (mm, mm, deg)."""
+    th = np.radians(pose[2])
+    c, s = np.cos(th), np.sin(th)
+    Rp = np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]])
+    J = np.array([[1.0, 0.0, -Rp[1] * np.pi / 180.0], [0.0, 1.0, Rp[0] * np.pi / 180.0]])
+    return J @ cov @ J.T
+
+
+def _apply(pose, p) -> np.ndarray:
+    th = np.radians(pose[2])
+    c, s = np.cos(th), np.sin(th)
+    return np.array([c * p[0] - s * p[1] + pose[0], s * p[0] + c * p[1] + pose[1]])
+
+
+def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=None, inliers=None, n_points=None,
+                    sensor_sigma_mm: float = 0.02, method: str = "", seconds=None,
+                    checks: PerceptionChecks = PerceptionChecks()) -> PerceivedJoint:
+    """Assemble the perceived joint of P profiles from the per-profile workpiece fits.
+
+    poses : (P, 4, 4) T_world_sensor; fits : (P, 2, 3) (x, z, theta) of A and B; covariances :
+    (P, 2, 3, 3) (NaN when the method gives none); statuses : (P, 2) True when the fit succeeded;
+    rms_mm / inliers / n_points : (P, 2) fit quality (optional).
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    P = len(poses)
+    fits = np.asarray(fits, dtype=np.float64).reshape(P, 2, 3)
+    cov = np.asarray(covariances, dtype=np.float64).reshape(P, 2, 3, 3)
+    ok_fit = np.asarray(statuses, dtype=bool).reshape(P, 2)
+    rms = np.full((P, 2), np.nan) if rms_mm is None else np.asarray(rms_mm, dtype=np.float64).reshape(P, 2)
+    inl = np.zeros((P, 2), int) if inliers is None else np.asarray(inliers).reshape(P, 2)
+    npt = np.zeros((P, 2), int) if n_points is None else np.asarray(n_points).reshape(P, 2)
+
+    stations = np.array([station_of(joint, T) for T in poses])
+    designed = np.array([designed_corners_in_scan_plane(joint, T) for T in poses])
+    cs = np.empty((P, 4, 2))
+    ccov = np.empty((P, 4, 2, 2))
+    for i in range(P):
+        for k, w in ((0, 0), (1, 0), (2, 1), (3, 1)):
+            cs[i, k] = _apply(fits[i, w], designed[i, k])
+            ccov[i, k] = _corner_cov(fits[i, w], cov[i, w], designed[i, k])
+    local = np.zeros((P, 4, 4))
+    local[..., 0], local[..., 2], local[..., 3] = cs[..., 0], cs[..., 1], 1.0
+    world = np.einsum("pij,pkj->pki", poses, local)[..., :3]
+    geom = profile_geometry(world, sense_normal=poses[:, :3, 1], depth_to_width=joint.fill.depth_to_width)
+
+    # uncertainty in the scan plane (x, z): gap centre, width and opening angle
+    t = cs[:, 2] - cs[:, 0]
+    w = np.linalg.norm(t, axis=1)
+    that = t / np.where(w > 0, w, 1.0)[:, None]
+    nhat = np.column_stack([-that[:, 1], that[:, 0]])
+    c13 = ccov[:, 0] + ccov[:, 2]
+    centre_cov = 0.25 * c13
+    sig_lat = np.sqrt(np.einsum("pi,pij,pj->p", that, centre_cov, that))
+    sig_dep = np.sqrt(np.einsum("pi,pij,pj->p", nhat, centre_cov, nhat))
+    sig_w = np.sqrt(np.einsum("pi,pij,pj->p", that, c13, that))
+    sig_ang = np.degrees(np.sqrt(np.einsum("pi,pij,pj->p", nhat, c13, nhat)) / np.where(w > 0, w, np.nan))
+
+    # deviation from the design, in the scan plane
+    dcentre = 0.5 * (cs[:, 0] + cs[:, 2]) - 0.5 * (designed[:, 0] + designed[:, 2])
+    dev_mm = np.linalg.norm(dcentre, axis=1)
+    td = designed[:, 2] - designed[:, 0]
+    ang = np.degrees(np.arctan2(td[:, 0] * t[:, 1] - td[:, 1] * t[:, 0], np.einsum("pi,pi->p", td, t)))
+
+    flags = np.zeros(P, dtype=np.int64)
+    messages = []
+    pt, ct = joint.process, joint.construction
+    max_rms = checks.max_rms_sigmas * sensor_sigma_mm + checks.rms_floor_mm
+    for i in range(P):
+        why = []
+        if not ok_fit[i].all():
+            flags[i] |= NO_FIT
+            why.append("no fit of " + " and ".join(n for n, okk in zip(("A", "B"), ok_fit[i]) if not okk))
+        else:
+            bad_rms = np.isfinite(rms[i]) & (rms[i] > max_rms)
+            share = np.where(npt[i] > 0, inl[i] / np.maximum(npt[i], 1), 1.0)
+            if bad_rms.any() or (share < checks.min_inlier_share).any():
+                flags[i] |= MISMATCH
+                why.append(f"fit residual {np.nanmax(rms[i]):.3g} mm / inlier share {share.min():.2f}")
+            # the opening must be a gap: p3 beyond p1 along the designed opening, not closed
+            if not (np.isfinite(geom.width_opening[i]) and t[i] @ td[i] > 0):
+                flags[i] |= MISMATCH
+                why.append("perceived gap closed or inverted")
+            pos_lim, ang_lim = pt.position_mm.half_width, pt.orientation_deg.half_width
+            cov_ok = np.isfinite(sig_lat[i]) and np.isfinite(sig_ang[i])
+            if cov_ok and (checks.coverage * max(sig_lat[i], sig_dep[i]) > pos_lim or checks.coverage * sig_ang[i] > ang_lim):
+                flags[i] |= UNCERTAIN
+                why.append(f"2-sigma {checks.coverage * max(sig_lat[i], sig_dep[i]):.3g} mm / "
+                           f"{checks.coverage * sig_ang[i]:.3g} deg beyond +-{pos_lim:g} mm / +-{ang_lim:g} deg")
+            if (not ct.gap_width_mm.contains(geom.width_opening[i]) or dev_mm[i] > ct.position_mm.upper
+                    or not ct.angle_deg.contains(ang[i])):
+                flags[i] |= DEVIATION
+                why.append(f"as-built width {geom.width_opening[i]:.2f} mm, offset {dev_mm[i]:.2f} mm, angle {ang[i]:.2f} deg")
+        messages.append("; ".join(why))
+    secs = np.zeros(P) if seconds is None else np.asarray(seconds, dtype=np.float64)
+    return PerceivedJoint(
+        joint_id=joint.id, method=method, stations_mm=stations, poses=poses, fits=fits, covariances=cov,
+        corners_sensor=cs, corners=world, designed_sensor=designed, geometry=geom,
+        sigma_lateral_mm=sig_lat, sigma_depth_mm=sig_dep, sigma_width_mm=sig_w, sigma_angle_deg=sig_ang,
+        deviation_mm=dev_mm, deviation_deg=ang, flags=flags, messages=tuple(messages), rms_mm=rms,
+        inliers=inl, n_points=npt, seconds=secs,
+    )

@@ -1,0 +1,82 @@
+import math
+
+import numpy as np
+import pytest
+
+from bimadapt.joint.perceive import DEVIATION, MISMATCH, NO_FIT, UNCERTAIN, designed_corners_in_scan_plane, perceived_joint, station_of
+from bimadapt.sense.plan import collection_plan
+from bimadapt.sense.profiler import GOCATOR_2350
+from helpers_models import specimen_joint
+
+
+@pytest.fixture
+def plan():
+    return collection_plan(specimen_joint(), GOCATOR_2350)
+
+
+def _run(plan, fits, cov=None, ok=None, **kw):
+    P = plan.n_poses
+    fits = np.broadcast_to(np.asarray(fits, float), (P, 2, 3))
+    cov = np.broadcast_to(np.diag([1e-4, 1e-4, 1e-4]), (P, 2, 3, 3)) if cov is None else cov
+    ok = np.ones((P, 2), bool) if ok is None else ok
+    return perceived_joint(specimen_joint(), plan.poses, fits, cov, ok, **kw)
+
+
+def test_designed_corners_appear_in_the_scan_plane_at_the_standoff(plan):
+    c = designed_corners_in_scan_plane(specimen_joint(), plan.poses[10])
+    np.testing.assert_allclose(c, [[-2, 500], [-2, 515], [2, 500], [2, 515]], atol=1e-9)
+    assert station_of(specimen_joint(), plan.poses[10]) == pytest.approx(20.0)
+
+
+def test_identity_fits_give_back_the_designed_joint(plan):
+    pj = _run(plan, np.zeros((2, 3)))
+    np.testing.assert_allclose(pj.geometry.width_opening, 4.0, atol=1e-12)
+    np.testing.assert_allclose(pj.geometry.area, 4.0 * 2.0, atol=1e-9)  # flush, depth 0.5 x 4 mm, vertical legs
+    np.testing.assert_allclose(pj.geometry.centre[:, 1:], 0.0, atol=1e-9)
+    assert np.all(pj.flags == 0) and np.all(pj.ok)
+
+
+def test_a_fit_moving_b_outwards_widens_the_gap_by_as_much(plan):
+    pj = _run(plan, [[0, 0, 0], [0.7, 0, 0]])  # B moved 0.7 mm along the laser line, away from A
+    np.testing.assert_allclose(pj.geometry.width_opening, 4.7, atol=1e-12)
+    np.testing.assert_allclose(pj.geometry.centre[:, 1], 0.35, atol=1e-12)  # sensor x = world y here
+    np.testing.assert_allclose(pj.deviation_mm, 0.35, atol=1e-12)
+
+
+def test_a_rotated_workpiece_moves_its_corner_by_the_rotation_about_the_sensor(plan):
+    th = 0.01  # deg, about the emitter: p1 at (-2, 500) moves by R(th) p - p
+    pj = _run(plan, [[0, 0, th], [0, 0, 0]])
+    p = np.array([-2.0, 500.0])
+    a = math.radians(th)
+    expected = np.array([math.cos(a) * p[0] - math.sin(a) * p[1], math.sin(a) * p[0] + math.cos(a) * p[1]])
+    np.testing.assert_allclose(pj.corners_sensor[0, 0], expected, atol=1e-12)
+
+
+def test_the_gap_centre_uncertainty_is_half_the_corner_uncertainty(plan):
+    cov = np.zeros((plan.n_poses, 2, 3, 3))
+    cov[:, :, 0, 0] = 0.04 ** 2  # sigma x 0.04 mm on each workpiece, no rotation uncertainty
+    pj = _run(plan, np.zeros((2, 3)), cov=cov)
+    # centre = (p1 + p3) / 2 with independent sigmas 0.04: sigma = 0.04 / sqrt(2)
+    np.testing.assert_allclose(pj.sigma_lateral_mm, 0.04 / math.sqrt(2), rtol=1e-12)
+    np.testing.assert_allclose(pj.sigma_width_mm, 0.04 * math.sqrt(2), rtol=1e-12)
+
+
+def test_flags_no_fit_and_uncertainty_beyond_the_process_tolerances(plan):
+    ok = np.ones((plan.n_poses, 2), bool)
+    ok[3, 1] = False
+    cov = np.broadcast_to(np.diag([1e-4, 1e-4, 1e-6]), (plan.n_poses, 2, 3, 3)).copy()
+    cov[5, :, 0, 0] = 1.0  # sigma 1 mm laterally: 2 sigma = 1.4 mm > +-1 mm
+    pj = _run(plan, np.zeros((2, 3)), cov=cov, ok=ok)
+    assert pj.flags[3] & NO_FIT and not pj.ok[3]
+    assert pj.flags[5] & UNCERTAIN and pj.ok[5]  # usable evidence, but not enough to fill on
+    assert "beyond" in pj.messages[5]
+
+
+def test_an_as_built_beyond_the_construction_tolerances_is_a_verdict_not_a_failure(plan):
+    pj = _run(plan, [[0, 0, 0], [2.0, 0, 0]])  # 6 mm wide: beyond the 3..5 mm accepted range
+    assert np.all(pj.flags & DEVIATION) and np.all(pj.ok)
+
+
+def test_a_closed_gap_is_a_gross_mismatch(plan):
+    pj = _run(plan, [[0, 0, 0], [-5.0, 0, 0]])  # B pushed past A
+    assert np.all(pj.flags & MISMATCH) and not pj.ok.any()

@@ -1,0 +1,35 @@
+"""The benchmark's records carry the documented keys and measure against the truth (not speed)."""
+
+import math
+from pathlib import Path
+
+from bimadapt.bench import Case, cases, floor_position_mm, run_case
+from bimadapt.sense.profiler import GOCATOR_2350
+
+ROOT = Path(__file__).resolve().parents[1]
+KEYS = ("case method condition profiles ms_per_profile_median ms_per_profile_p95 position_mean_mm position_std_mm "
+        "position_max_mm lateral_mean_mm lateral_max_mm depth_mean_mm depth_max_mm width_mean_mm area_mean_mm2 "
+        "angle_mean_deg gross_errors covered_2sigma floor_position_mm").split()
+
+
+def test_the_floor_is_a_sixth_of_the_point_spacing_at_the_standoff():
+    assert floor_position_mm(GOCATOR_2350, 500.0) == GOCATOR_2350.x_spacing_at(500.0) / 6.0
+    assert 0.035 < floor_position_mm(GOCATOR_2350, 500.0) < 0.04
+
+
+def test_the_cases_follow_the_dissertation_protocols():
+    names = [c.name for c in cases(ROOT)]
+    assert "virtual-joint" in names and "physical-joint-replica" in names
+    for n in ("straight", "left-right", "up-down", "roll", "narrow-wide"):
+        for fam in ("specimen", "specimen-realistic", "specimen-background", "specimen-cable"):
+            assert f"{fam}/{n}" in names
+
+
+def test_a_record_holds_every_documented_key():
+    case = Case("specimen/left-right", "ideal", str(ROOT / "ifc_samples" / "specimen_butt_joint.ifc"), "left-right",
+                "gocator2350", seed=5, plan={"step_mm": 20.0})
+    rec = run_case(case)
+    for k in KEYS:
+        assert k in rec, k
+    assert rec["profiles"] == 6 and rec["profiles_valid"] >= 4
+    assert math.isfinite(rec["floor_position_mm"])
