@@ -1,0 +1,28 @@
+"""numba, when installed: ``njit`` compiles, otherwise it returns the Python function unchanged.
+
+Every kernel is written so that the same source runs as plain Python (the reference path the tests
+compare against) and compiled.
+"""
+
+from __future__ import annotations
+
+import os
+
+try:  # pragma: no cover - depends on the environment
+    if os.environ.get("BIMADAPT_NO_NUMBA"):
+        raise ImportError
+    from numba import njit as _njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover
+    HAVE_NUMBA = False
+
+
+def njit(fn):
+    """Compiled ``fn`` (cached on disk) when numba is available; ``fn.py`` is always the Python one."""
+    if HAVE_NUMBA:
+        compiled = _njit(cache=True, nogil=True)(fn)
+        compiled.py = fn
+        return compiled
+    fn.py = fn
+    return fn

@@ -1,0 +1,405 @@
+"""Scene -> association -> per-workpiece fitting, one profile at a time (seed 4.3.4; the joint case of
+3.5.4.2's last paragraph).
+
+1. Register the whole expected scene (workpieces and background objects) to the profile: the exact
+   branch and bound on the scene table (``bnb``), then the sub-cell refinement (``refine``).
+2. Associate each point with the object whose table scores it highest at the scene pose; a point
+   that no object scores above exp(-k^2 / 2) (k = ``associate_sigmas`` table sigmas) is flagged
+   unexpected and left out.
+3. Re-register each workpiece alone on its own points, around the scene pose, with the window
+   limited to a fraction of the designed gap (so that one workpiece's model cannot take the other's
+   points): the refinement from the scene pose, and when that fails or leaves the window the exact
+   branch and bound in the window then the refinement (``workpiece_search='bnb'`` always searches).
+   The refinement brackets the workpiece's edges against every other point of the profile.
+
+The scene's refinement brackets the edges of its runs of returns too (a gap's two edges), and its
+table scores free space negatively (``free_space``): the lateral position of a scene of flat faces
+rests on its gap, which a likelihood field alone barely sees. Pass the joint's designed corners as
+``focus`` so that only face ends near them are bracketed.
+
+Each workpiece has 3 DOF per profile (x, z, theta), so a two-workpiece gap model has 6. Lifting to
+3D: a model point p (x, z) maps to the world as T_world_sensor @ [x', 0, z', 1] with (x', z') =
+fit.pose.apply(p); ``Pose2D.matrix4`` gives the (4, 4) in-plane pose in the sensor frame.
+
+Example::
+
+    scene = prepare_scene(model, workpieces=("A", "B"), gap_mm=4.0, focus={"A": p1[None], "B": p3[None]})
+    result = model_profile(scene, points)      # points: (n, 2) mm, one profile
+    result.workpieces["A"].pose, result.workpieces["A"].covariance
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bnb import bnb_match
+from .lookup import SCORE_MAX, PrecomputedTable, SceneTables, build_precomputed, build_scene_tables
+from .options import AssociationOptions
+from .refine import PreparedModel, beam_step_of, prior_matrix, refine, refine_arrays, static_params
+from .types import IDENTITY, FitResult, Pose2D, SearchWindow, check_model, check_points, no_fit
+
+_ZERO33 = np.zeros((3, 3))
+
+
+@dataclass(frozen=True)
+class SceneModel:
+    """A prepared expected scene (build once per uniform section, reuse for every profile).
+
+    model : dict object_id -> list of (k, 2) polylines, mm, sensor plane (expected visible edges);
+    object_ids : tuple, the order of ``labels``; workpieces : ids refit individually;
+    gap_mm : designed gap width; tables : the scene's SceneTables; workpiece_tables : id -> table.
+    """
+
+    model: dict
+    object_ids: tuple
+    workpieces: tuple
+    gap_mm: float
+    tables: SceneTables
+    workpiece_tables: dict
+    options: AssociationOptions
+    prepared: dict = field(default_factory=dict, repr=False)
+    """Per-profile constants made once: prepared models, derived options, stacked object tables."""
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of every lookup table of the scene (bytes)."""
+        return self.tables.nbytes + int(sum(t.nbytes for t in self.workpiece_tables.values()))
+
+
+@dataclass(frozen=True)
+class ProfileModel:
+    """The modelling result of one profile.
+
+    scene : the scene fit; labels : (n,) int, index into ``object_ids`` per point, -1 unexpected;
+    workpieces : dict id -> FitResult (pose maps the designed workpiece onto the data);
+    status : 'ok' when the scene and every workpiece fit, else 'no fit' with ``message``.
+    """
+
+    scene: FitResult
+    labels: np.ndarray
+    object_ids: tuple
+    workpieces: dict
+    status: str = "ok"
+    message: str = ""
+
+    @property
+    def unexpected(self) -> int:
+        return int(np.sum(self.labels < 0))
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def prepare_scene(model, workpieces=None, gap_mm: float | None = None,
+                  options: AssociationOptions = AssociationOptions(), focus=None) -> SceneModel:
+    """Tables of an expected scene.
+
+    model : dict object_id -> list of (k, 2) float polylines, mm, sensor plane, at the believed pose.
+    workpieces : ids to refit individually (default: every object); gap_mm : the designed gap, which
+    sets the per-workpiece window (required when there are two or more workpieces).
+    focus : None, or dict workpiece id -> (k, 2) points (mm, sensor plane, design), the joint's
+    corners on that workpiece (p1 on A, p3 on B): the edge brackets then act only on face ends within
+    ``options.focus_radius_mm`` of them (the scene's on all of them), so that a far edge that is not
+    as designed cannot drag the joint's edges. None = every face end.
+    """
+    model = check_model(model)
+    ids = tuple(model)
+    wps = ids if workpieces is None else tuple(workpieces)
+    for w in wps:
+        if w not in model:
+            raise ValueError(f"workpieces: {w!r} is not an object of the model ({', '.join(map(str, ids))})")
+    if gap_mm is None:
+        if len(wps) > 1:
+            raise ValueError("gap_mm: required to limit the per-workpiece windows of a joint")
+        gap_mm = float("nan")
+    elif not gap_mm > 0:
+        raise ValueError(f"gap_mm: must be > 0, got {gap_mm}")
+    so = options.scene
+    blur = max(so.sigma_mm, so.blur_min_cells * so.cell_mm)
+    tables = build_scene_tables(model, so.cell_mm, blur, free_space=options.free_space)
+    wcell = options.workpiece_cell_mm
+    wblur = max(so.sigma_mm, so.blur_min_cells * wcell)
+    wt = {w: build_precomputed(model[w], wcell, wblur, 4) for w in wps}
+    gap = float(gap_mm)
+    half = options.gap_fraction * gap if math.isfinite(gap) else so.window.x_mm
+    prepared = {
+        "scene_lines": PreparedModel([pl for lines in model.values() for pl in lines]),
+        "scene_refine": options.refine.with_(sigma_mm=so.sigma_mm, max_iterations=options.scene_refine_iterations,
+                                             gate_mm=max(options.refine.gate_mm, 3.0 * tables.scene.blur_mm)),
+        "stack": np.stack([tables.objects[o] for o in ids]),
+        "threshold": SCORE_MAX * math.exp(-0.5 * options.associate_sigmas ** 2),
+        "wp_window": SearchWindow(half, half, options.workpiece_theta_deg),
+        "wp_bnb": so.with_(cell_mm=wcell),
+        "wp_refine": options.refine.with_(sigma_mm=so.sigma_mm, gate_mm=max(3.0 * wblur, 4.0 * so.sigma_mm)),
+    }
+    h = so.cell_mm
+    prepared["scene_fp"] = static_params(prepared["scene_refine"], options.focus_radius_mm)
+    prepared["scene_prior"] = prior_matrix((h, h, math.degrees(h / 100.0)))
+    prepared["wp_fp"] = static_params(prepared["wp_refine"], options.focus_radius_mm)
+    prepared["no_focus"] = np.zeros((0, 2))
+    for w in wps:
+        prepared[("lines", w)] = PreparedModel(model[w])
+    if focus is not None:
+        for w, pts_ in focus.items():
+            if w not in model:
+                raise ValueError(f"focus: {w!r} is not an object of the model")
+            prepared[("focus", w)] = np.asarray(pts_, dtype=np.float64).reshape(-1, 2)
+        prepared["scene_focus"] = np.vstack([prepared[("focus", w)] for w in focus])
+    return SceneModel(model, ids, wps, gap, tables, wt, options, prepared)
+
+
+def voxel_filter(points: np.ndarray, voxel_mm: float) -> np.ndarray:
+    """One point (the first) per voxel of ``voxel_mm``; (m, 2) mm, in the input order."""
+    k = np.floor(points / voxel_mm).astype(np.int64)
+    key = (k[:, 0] << 32) + (k[:, 1] & 0xFFFFFFFF)
+    _, idx = np.unique(key, return_index=True)
+    return points[np.sort(idx)]
+
+
+def associate_points(scene: SceneModel, points: np.ndarray, pose: Pose2D) -> np.ndarray:
+    """Labels (n,) int of points (n, 2) mm: the object (index into object_ids) whose table scores each
+    point highest after mapping it into the model by the inverse of the scene ``pose``; -1 where no
+    object scores above the association threshold."""
+    pts = check_points(points)
+    g = scene.tables.scene.grid
+    u = pose.inverse().apply(pts)
+    ix, iz = g.index(u)
+    ok = (ix >= 0) & (ix < g.shape[0]) & (iz >= 0) & (iz < g.shape[1])
+    vals = scene.prepared["stack"][:, np.where(ok, ix, 0), np.where(ok, iz, 0)]  # (objects, n)
+    best = np.argmax(vals, axis=0)
+    top = np.take_along_axis(vals, best[None], axis=0)[0]
+    return np.where(ok & (top >= scene.prepared["threshold"]), best, -1)
+
+
+def fit_scene(scene: SceneModel, points, initial: Pose2D = IDENTITY, window: SearchWindow | None = None,
+              beam_step: float | None = None, _bearings=None) -> FitResult:
+    """Register the whole expected scene: branch and bound on a voxel subsample, then refinement on all
+    points (n, 2) mm with the edge brackets; beam_step : the profile's bearing step (rad)."""
+    pts = check_points(points)
+    if _bearings is None or beam_step is None:
+        order = np.argsort(np.arctan2(pts[:, 0], pts[:, 1]), kind="stable")
+        pts = pts[order]
+        _bearings = np.arctan2(pts[:, 0], pts[:, 1])
+        beam_step = beam_step_of(_bearings)
+    o = scene.options
+    sub = voxel_filter(pts, o.scene_voxel_mm) if o.scene_voxel_mm else pts
+    coarse = bnb_match(scene.tables.scene, sub, window, o.scene, initial)
+    if not coarse.ok:
+        return coarse
+    h = scene.tables.scene.cell_mm
+    # all points, with the brackets at the ends of the scene's runs of returns (the gap's edges):
+    # the lateral position of a scene of flat faces rests on them
+    pr = scene.prepared
+    empty = np.zeros(0)
+    fine = refine_arrays(pr["scene_lines"], np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), _bearings,
+                         empty, empty, beam_step, coarse.pose, pr["scene_fp"], pr["scene_prior"],
+                         pr.get("scene_focus", pr["no_focus"]), "scene")
+    if not fine.ok:
+        return no_fit("scene", len(pts), f"scene refinement: {fine.message}", initial, coarse.evaluations)
+    if fine.inliers < o.scene_min_inlier_fraction * len(pts):
+        return no_fit("scene", len(pts), f"the scene explains only {fine.inliers} of {len(pts)} points "
+                                         f"(a different object, or not the expected scene)", initial,
+                      coarse.evaluations)
+    return FitResult(pose=fine.pose, score=coarse.score, covariance=fine.covariance, levels=coarse.levels,
+                     evaluations=coarse.evaluations + fine.evaluations, method="scene", n_points=len(pts),
+                     inliers=fine.inliers, rms_mm=fine.rms_mm)
+
+
+def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_step: float | None = None,
+                  others_sorted: bool = False, _arrays=None) -> FitResult:
+    """Re-register one workpiece on its own points (n, 2) mm around the scene pose ``around``, in a
+    window of ``gap_fraction`` of the designed gap; ``others`` (k, 2) mm are the profile's other points
+    (``others_sorted``: already in bearing order); beam_step : the profile's bearing step (rad)."""
+    o = scene.options
+    if len(points) < o.min_points:
+        return no_fit(str(wid), len(points), f"workpiece {wid!r}: {len(points)} points associated, fewer than "
+                                             f"{o.min_points}", around)
+    win = scene.prepared["wp_window"]
+    half = win.x_mm
+    table: PrecomputedTable = scene.workpiece_tables[wid]
+    pr = scene.prepared
+
+    def refine_from(start: Pose2D) -> FitResult:
+        if _arrays is None:
+            return refine(pr[("lines", wid)], points, start, pr["wp_refine"], others=others, method=str(wid),
+                          beam_step=beam_step, others_sorted=others_sorted, focus=pr.get(("focus", wid)),
+                          focus_radius_mm=o.focus_radius_mm)
+        px, pz, bp, obo, oro = _arrays
+        return refine_arrays(pr[("lines", wid)], px, pz, bp, obo, oro, beam_step, start, pr["wp_fp"], _ZERO33,
+                             pr.get(("focus", wid), pr["no_focus"]), str(wid))
+
+    def in_window(fit: FitResult) -> bool:
+        corr = fit.pose.compose(around.inverse())
+        c = table.pivot
+        moved = corr.apply(c[None])[0] - c
+        lim = half + 2.0 * table.cell_mm
+        return abs(moved[0]) <= lim and abs(moved[1]) <= lim and abs(corr.theta) <= o.workpiece_theta_deg + 1.0
+
+    score, levels, evals = float("nan"), 0, 0
+    fine = None
+    if o.workpiece_search == "refine-first":
+        # fast path: refine from the scene pose; the window's branch and bound only when that fails
+        fine = refine_from(around)
+        if not (fine.ok and in_window(fine)):
+            fine = None
+    if fine is None:
+        sub = voxel_filter(points, o.workpiece_voxel_mm) if o.workpiece_voxel_mm else points
+        coarse = bnb_match(table, sub, win, pr["wp_bnb"], around)
+        if not coarse.ok:
+            return no_fit(str(wid), len(points), f"workpiece {wid!r}: {coarse.message}", around, coarse.evaluations)
+        score, levels, evals = coarse.score, coarse.levels, coarse.evaluations
+        fine = refine_from(coarse.pose)
+        if not fine.ok:
+            return no_fit(str(wid), len(points), f"workpiece {wid!r}: {fine.message}", around, evals)
+        # the refined pose must stay in the (slightly grown) window around the scene pose
+        if not in_window(fine):
+            return no_fit(str(wid), len(points), f"workpiece {wid!r}: the fit left its window of +-{half:.3g} mm",
+                          around, evals)
+    return FitResult(pose=fine.pose, score=score, covariance=fine.covariance, levels=levels,
+                     evaluations=evals + fine.evaluations, method=str(wid), n_points=len(points),
+                     inliers=fine.inliers, rms_mm=fine.rms_mm)
+
+
+def model_profile(scene: SceneModel, points, initial: Pose2D = IDENTITY, window: SearchWindow | None = None) -> ProfileModel:
+    """The whole modelling step of one profile: scene fit, association, per-workpiece fits.
+
+    points : (n, 2) float, mm, sensor plane. initial : believed pose of the scene (identity = the
+    design as decomposed). Returns a ProfileModel; an empty or degenerate profile, a scan that does
+    not show the expected scene, or a workpiece without enough points gives status 'no fit'.
+    """
+    raw = np.asarray(points, dtype=np.float64)
+    if raw.ndim != 2 or raw.shape[1] != 2:
+        raise ValueError(f"points: expected an (n, 2) array of (x, z) mm, got shape {raw.shape}")
+    finite = np.all(np.isfinite(raw), axis=1)
+    pts = raw[finite] if not finite.all() else raw
+    o = scene.options
+    labels = np.full(len(raw), -1, dtype=np.int64)
+    if len(pts) < o.min_points:
+        nf = no_fit("scene", len(pts), f"empty or degenerate profile ({len(pts)} finite points)", initial)
+        return ProfileModel(nf, labels, scene.object_ids, {}, "no fit", nf.message)
+    # bearing order once: every subset below stays sorted
+    bear = np.arctan2(pts[:, 0], pts[:, 1])
+    order = np.argsort(bear, kind="stable")
+    if not np.all(order[1:] > order[:-1]):
+        pts, bear = pts[order], bear[order]
+    else:
+        order = None
+    step = float(np.median(np.diff(bear))) if len(bear) > 2 else 0.0
+    rng = np.hypot(pts[:, 0], pts[:, 1])
+    sfit = fit_scene(scene, pts, initial, window, beam_step=step, _bearings=bear)
+    if not sfit.ok:
+        return ProfileModel(sfit, labels, scene.object_ids, {}, "no fit", sfit.message)
+    lab = associate_points(scene, pts, sfit.pose)
+    fits = {}
+    bad = []
+    for wid in scene.workpieces:
+        mine = lab == scene.object_ids.index(wid)
+        not_mine = ~mine
+        arrays = (np.ascontiguousarray(pts[mine, 0]), np.ascontiguousarray(pts[mine, 1]), bear[mine], bear[not_mine],
+                  rng[not_mine])
+        f = fit_workpiece(scene, wid, pts[mine], None, sfit.pose, beam_step=step, _arrays=arrays)
+        fits[wid] = f
+        if not f.ok:
+            bad.append(f.message)
+    # labels in the caller's order (-1 for non-finite rows)
+    sub = np.empty(len(pts), dtype=np.int64)
+    if order is None:
+        sub[:] = lab
+    else:
+        sub[order] = lab
+    labels[np.flatnonzero(finite)] = sub
+    return ProfileModel(sfit, labels, scene.object_ids, fits, "no fit" if bad else "ok", "; ".join(bad))
+
+
+@dataclass(frozen=True)
+class SeedSceneModel:
+    """The seed's scene -> association -> per-component flow with GRCSM (or MRCSM) tables.
+
+    scene_pyramid : GRCSM tables of the combined model; component_pyramids : id -> tables for the
+    per-component window (``gap_fraction`` of the designed gap, the same tolerances and s);
+    tables : likelihood tables (cell q, blur sigma) for the association; opts / component_opts.
+    """
+
+    model: dict
+    object_ids: tuple
+    workpieces: tuple
+    gap_mm: float
+    scene_pyramid: object
+    component_pyramids: dict
+    tables: SceneTables
+    opts: object
+    component_opts: object
+    associate_sigmas: float = 3.0
+
+    @property
+    def nbytes(self) -> int:
+        return (self.scene_pyramid.nbytes + sum(p.nbytes for p in self.component_pyramids.values())
+                + self.tables.nbytes)
+
+
+def prepare_scene_grcsm(model, workpieces, gap_mm: float, opts, gap_fraction: float = 0.4,
+                        component_theta_deg: float = 1.0, associate_sigmas: float = 3.0) -> SeedSceneModel:
+    """Tables of the seed-faithful flow (seed 3.5.4.2 last paragraph, 4.3.4) for GrcsmOptions ``opts``
+    (use ``options.mrcsm(opts)`` for MRCSM). model, workpieces, gap_mm as in ``prepare_scene``."""
+    from .grcsm import build_grcsm_tables
+
+    model = check_model(model)
+    ids = tuple(model)
+    wps = tuple(workpieces)
+    for w in wps:
+        if w not in model:
+            raise ValueError(f"workpieces: {w!r} is not an object of the model")
+    if not gap_mm > 0:
+        raise ValueError(f"gap_mm: must be > 0, got {gap_mm}")
+    all_lines = [pl for lines in model.values() for pl in lines]
+    pyr = build_grcsm_tables(all_lines, opts)
+    half = gap_fraction * gap_mm
+    copts = opts.with_(window=SearchWindow(half, half, component_theta_deg))
+    comp = {w: build_grcsm_tables(model[w], copts) for w in wps}
+    q = float(pyr.grid.cell.min())
+    tables = build_scene_tables(model, q, max(opts.sigma_mm, q / 2.0))
+    return SeedSceneModel(model, ids, wps, float(gap_mm), pyr, comp, tables, opts, copts, associate_sigmas)
+
+
+def model_profile_grcsm(scene: SeedSceneModel, points, initial: Pose2D = IDENTITY) -> ProfileModel:
+    """The seed-faithful modelling step of one profile: GRCSM of the combined scene, association by
+    the tables at that pose, GRCSM of each component on its points around the scene pose in the
+    gap-limited window. No refinement and no covariance (the seed gives none)."""
+    from .grcsm import grcsm_match
+
+    raw = np.asarray(points, dtype=np.float64)
+    if raw.ndim != 2 or raw.shape[1] != 2:
+        raise ValueError(f"points: expected an (n, 2) array of (x, z) mm, got shape {raw.shape}")
+    finite = np.all(np.isfinite(raw), axis=1)
+    pts = raw[finite]
+    labels = np.full(len(raw), -1, dtype=np.int64)
+    if len(pts) < 10:
+        nf = no_fit("grcsm", len(pts), f"empty or degenerate profile ({len(pts)} finite points)", initial)
+        return ProfileModel(nf, labels, scene.object_ids, {}, "no fit", nf.message)
+    sfit = grcsm_match(scene.scene_pyramid, pts, scene.opts, initial)
+    if not sfit.ok:
+        return ProfileModel(sfit, labels, scene.object_ids, {}, "no fit", sfit.message)
+    g = scene.tables.scene.grid
+    u = sfit.pose.inverse().apply(pts)
+    ix, iz = g.index(u)
+    ok = (ix >= 0) & (ix < g.shape[0]) & (iz >= 0) & (iz < g.shape[1])
+    vals = np.stack([scene.tables.objects[o][np.where(ok, ix, 0), np.where(ok, iz, 0)] for o in scene.object_ids])
+    best = np.argmax(vals, axis=0)
+    top = np.take_along_axis(vals, best[None], axis=0)[0]
+    lab = np.where(ok & (top >= SCORE_MAX * math.exp(-0.5 * scene.associate_sigmas ** 2)), best, -1)
+    fits, bad = {}, []
+    for wid in scene.workpieces:
+        mine = lab == scene.object_ids.index(wid)
+        if mine.sum() < 10:
+            f = no_fit(str(wid), int(mine.sum()), f"workpiece {wid!r}: {int(mine.sum())} points associated", sfit.pose)
+        else:
+            f = grcsm_match(scene.component_pyramids[wid], pts[mine], scene.component_opts, sfit.pose)
+        fits[wid] = f
+        if not f.ok:
+            bad.append(f.message)
+    labels[np.flatnonzero(finite)] = lab
+    return ProfileModel(sfit, labels, scene.object_ids, fits, "no fit" if bad else "ok", "; ".join(bad))
