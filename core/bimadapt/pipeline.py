@@ -26,7 +26,7 @@ import numpy as np
 
 from .errors import ScanFileError
 from .frames import invert
-from .joint.perceive import PerceivedJoint, PerceptionChecks, perceived_joint, station_of
+from .joint.perceive import PerceivedJoint, PerceptionChecks, designed_corners_in_scan_plane, perceived_joint, station_of
 from .model.scene import Joint, Scene
 
 
@@ -86,7 +86,11 @@ class ExpectedViews:
                 d_r = np.degrees(np.abs(key[:3, :3] - rel[:3, :3]).max())
                 if d_t <= self.options.reuse_mm and d_r <= self.options.reuse_deg:
                     return model
-        vis = visible_surfaces(None, T_world_sensor, self.spec, self.los, caster=self.caster)
+        from .decompose.visibility import VisibilityOptions
+
+        # what the profiler returns: the seen surfaces less those met beyond its grazing limit
+        vis = visible_surfaces(None, T_world_sensor, self.spec, self.los, caster=self.caster,
+                               options=VisibilityOptions(max_incidence_deg=self.spec.max_incidence_deg))
         model = {k: v for k, v in vis.polylines.items() if v}
         if self.uniform:
             self._cache.append((rel, model))
@@ -134,7 +138,11 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
             continue
         key = id(model)
         if key not in prepared:
-            prepared[key] = prepare_scene(model, workpieces=ids, gap_mm=joint.gap_width_mm, options=assoc)
+            # the fill-side corners focus the edge evidence on the joint (a far edge that differs
+            # from the design must not drag the gap)
+            c = designed_corners_in_scan_plane(joint, T)
+            prepared[key] = prepare_scene(model, workpieces=ids, gap_mm=joint.gap_width_mm, options=assoc,
+                                          focus={ids[0]: c[0][None], ids[1]: c[2][None]})
         sm = prepared[key]
         t0 = time.perf_counter()
         result = model_profile(sm, scan.profile(i))
