@@ -28,7 +28,9 @@ import numpy as np
 from .frames import invert
 
 SPECIMENS = ("straight", "left-right", "up-down", "roll", "narrow-wide")
-METHODS = ("default",)
+METHODS = ("default", "seed-grcsm", "mrcsm", "cicp", "icp")
+SLOW = {"seed-grcsm": 10, "mrcsm": 10, "cicp": 10, "icp": 15}
+"""Baselines too slow for every profile run on a seeded subsample of this many profiles per case."""
 
 
 @dataclass(frozen=True)
@@ -123,9 +125,8 @@ def _stats(x):
     return float(np.mean(np.abs(x))), float(np.std(np.abs(x))), float(np.max(np.abs(x)))
 
 
-def run_case(case: Case, method: str = "default") -> dict:
+def _simulate(case: Case):
     from . import load_model
-    from .pipeline import perceive
     from .sense.plan import PlanOptions
     from .sense.profiler import preset
     from .sense.scenario import simulate_joint
@@ -137,13 +138,37 @@ def run_case(case: Case, method: str = "default") -> dict:
         spec = spec.with_(half_angle_deg=30.0)
     run = simulate_joint(scene, joint, case.as_built, spec, condition=case.condition, seed=case.seed,
                          plan_options=PlanOptions(**case.plan))
+    return scene, joint, spec, run
+
+
+def run_case(case: Case, method: str = "default", simulated=None) -> dict:
+    from .pipeline import PerceptionOptions, perceive
+
+    scene, joint, spec, run = simulated or _simulate(case)
     design = _design_scene(case, scene, run.asbuilt)
-    t0 = time.perf_counter()
-    pj = perceive(design, joint, run.sim.scan, spec=spec)
-    wall = time.perf_counter() - t0
     truth = run.truth
-    valid = truth.valid
-    fitted = valid & pj.ok
+    subset = None
+    if method in SLOW:
+        rng = np.random.default_rng(case.seed)
+        cand = np.flatnonzero(truth.valid)
+        subset = np.sort(rng.choice(cand, size=min(SLOW[method], len(cand)), replace=False))
+    # what the robot knows of its own sensor poses: its repeatability and hand-eye calibration
+    cond = run.sim.conditions
+    opts = PerceptionOptions(sensor_pose_sigma_mm=float(np.hypot(cond.pose_sigma_mm, cond.hand_eye_mm)),
+                             sensor_pose_sigma_deg=float(np.hypot(cond.pose_sigma_deg, cond.hand_eye_deg)))
+    t0 = time.perf_counter()
+    pj = perceive(design, joint, run.sim.scan, spec=spec, options=opts, method=method, profiles=subset)
+    wall = time.perf_counter() - t0
+    valid = truth.valid.copy()
+    if subset is not None:
+        keep = np.zeros_like(valid)
+        keep[subset] = True
+        valid &= keep
+    from .joint.perceive import NO_FIT
+
+    # every fitted profile counts, gross errors included (the seed's tables include them); the
+    # product's own mismatch flag is not used to hide a baseline's bad fits
+    fitted = valid & ((pj.flags & NO_FIT) == 0)
     e = _errors(pj, truth, joint)
     gross_limit = 0.5 * joint.gap_width_mm
     gross = int(np.sum(fitted & (e["position"] > gross_limit)))
@@ -157,7 +182,7 @@ def run_case(case: Case, method: str = "default") -> dict:
     rec = {
         "case": case.name, "method": method, "condition": case.condition, "sensor": spec.name, "seed": case.seed,
         "profiles": int(pj.n_profiles), "profiles_valid": int(valid.sum()), "profiles_fitted": int(fitted.sum()),
-        "no_fit": int(np.sum(valid & ~pj.ok)), "subsampled": False,
+        "no_fit": int(np.sum(valid & ~pj.ok)), "subsampled": subset is not None,
         "ms_per_profile_median": float(np.median(ms)), "ms_per_profile_p95": float(np.percentile(ms, 95)),
         "seconds_total": wall,
         "position_mean_mm": pos[0], "position_std_mm": pos[1], "position_max_mm": pos[2],
@@ -172,14 +197,22 @@ def run_case(case: Case, method: str = "default") -> dict:
     return rec
 
 
-def run_bench(root: Path, quick: bool = False, methods=METHODS, progress=None) -> dict:
+def run_bench(root: Path, quick: bool = False, methods=None, progress=None) -> dict:
+    """Every case with every method. ``quick``: fewer specimens, and MRCSM (seconds per profile on a
+    Gocator profile, as the seed found) left out."""
+    if methods is None:
+        methods = tuple(m for m in METHODS if not (quick and m == "mrcsm"))
     results = []
-    todo = [(c, m) for c in cases(root, quick) for m in methods]
-    for k, (c, m) in enumerate(todo):
-        results.append(run_case(c, m))
-        if progress:
-            progress(k + 1, len(todo), results[-1])
-    return {"results": results, "quick": quick}
+    todo = cases(root, quick)
+    n, k = len(todo) * len(methods), 0
+    for c in todo:
+        sim = _simulate(c)
+        for m in methods:
+            results.append(run_case(c, m, simulated=sim))
+            k += 1
+            if progress:
+                progress(k, n, results[-1])
+    return {"results": results, "quick": quick, "methods": list(methods)}
 
 
 def summary_lines(report: dict) -> list[str]:

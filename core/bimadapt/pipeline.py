@@ -20,7 +20,7 @@ Example::
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -38,12 +38,17 @@ class PerceptionOptions:
     checks : thresholds of the perceived joint's flags.
     reuse_mm / reuse_deg : profiles whose sensor pose relative to the joint frame at their station
     agrees this closely share one expected view (on a uniform joint).
+    sensor_pose_sigma_mm / _deg : see below.
     """
 
     association: object = None
     checks: PerceptionChecks = field(default_factory=PerceptionChecks)
     reuse_mm: float = 1e-3
     reuse_deg: float = 1e-3
+    sensor_pose_sigma_mm: float = 0.0
+    sensor_pose_sigma_deg: float = 0.0
+    """1-sigma uncertainty of each recorded sensor pose that matching cannot see (robot repeatability,
+    hand-eye calibration), added to the perceived joint's uncertainty."""
 
 
 def sensor_of(scan, spec=None):
@@ -107,55 +112,121 @@ def _association_options(options: PerceptionOptions, spec):
                       refine=base.refine.with_(sigma_mm=spec.sigma_range_mm, max_incidence_deg=spec.max_incidence_deg))
 
 
+METHODS = ("default", "seed-grcsm", "mrcsm", "cicp", "icp")
+
+
+class _Matcher:
+    """One modelling method behind one interface: prepare(model, focus) once, fit(points) per profile.
+
+    default: branch and bound + refinement (match.associate); seed-grcsm / mrcsm: the seed-faithful
+    flow with the dissertation's settings for the sensor; cicp: clustering + ICP (seed 3.5.4.1);
+    icp: Open3D ICP of the combined model from the believed pose, then of each workpiece from there.
+    """
+
+    def __init__(self, method: str, joint: Joint, spec, assoc):
+        if method not in METHODS:
+            raise ValueError(f"method: '{method}' is not one of {', '.join(METHODS)}")
+        self.method, self.joint, self.spec, self.assoc = method, joint, spec, assoc
+        self.ids = (joint.workpiece_a, joint.workpiece_b)
+
+    def _grcsm_options(self):
+        from .match import options as O
+
+        base = O.GRCSM_CHAPTER4 if self.spec.kind == "triangulation" else O.GRCSM_VIRTUAL_JOINT
+        base = base.with_(sigma_mm=max(self.spec.sigma_range_mm, 0.0))
+        return O.mrcsm(base) if self.method == "mrcsm" else base
+
+    def prepare(self, model, focus):
+        from .match.associate import prepare_scene, prepare_scene_grcsm
+
+        self.model = model
+        if self.method == "default":
+            return prepare_scene(model, workpieces=self.ids, gap_mm=self.joint.gap_width_mm, options=self.assoc,
+                                 focus=focus)
+        if self.method in ("seed-grcsm", "mrcsm"):
+            return prepare_scene_grcsm(model, self.ids, self.joint.gap_width_mm, self._grcsm_options())
+        return model
+
+    def fit(self, prepared, points) -> dict:
+        """{workpiece id: FitResult}."""
+        from .match.associate import model_profile, model_profile_grcsm
+        from .match.cicp import cicp_match
+        from .match.icp import icp_match
+        from .match.options import CicpOptions, IcpOptions
+        from .match.types import no_fit
+
+        if self.method == "default":
+            r = model_profile(prepared, points)
+            return r.workpieces if r.ok else {w: no_fit(self.method, len(points), r.message) for w in self.ids}
+        if self.method in ("seed-grcsm", "mrcsm"):
+            r = model_profile_grcsm(prepared, points)
+            return r.workpieces if r.ok else {w: no_fit(self.method, len(points), r.message) for w in self.ids}
+        if self.method == "cicp":
+            _, comps = cicp_match(prepared, points, components=self.ids,
+                                  opts=CicpOptions(sigma_mm=max(self.spec.sigma_range_mm, 0.01)))
+            return comps
+        lines = [pl for ls in prepared.values() for pl in ls]
+        combined = icp_match(lines, points, IcpOptions())
+        if not combined.ok:
+            return {w: combined for w in self.ids}
+        near = IcpOptions(max_correspondence_mm=0.4 * self.joint.gap_width_mm)
+        return {w: icp_match(prepared[w], points, near, combined.pose) for w in self.ids}
+
+
 def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOptions = PerceptionOptions(),
-             progress=None) -> PerceivedJoint:
-    """Model every profile of ``scan`` against the designed ``joint`` (default matcher).
+             progress=None, method: str = "default", profiles=None) -> PerceivedJoint:
+    """Model every profile of ``scan`` against the designed ``joint``.
 
     scan : a Scan whose poses are in the robot's frame. spec : its profiler (default: from the
-    scan's metadata). progress : optional callable(i, P). Returns the PerceivedJoint.
+    scan's metadata). method : one of METHODS (the default matcher unless comparing). profiles :
+    optional indices to model (the others come back as 'no fit'; for slow baselines).
+    progress : optional callable(i, P). Returns the PerceivedJoint.
     """
-    from .match.associate import model_profile, prepare_scene
-
     spec = sensor_of(scan, spec)
     views = ExpectedViews(scene, joint, spec, options)
-    assoc = _association_options(options, spec)
+    matcher = _Matcher(method, joint, spec, _association_options(options, spec))
     prepared: dict[int, object] = {}
     P = scan.n_profiles
+    todo = set(range(P)) if profiles is None else {int(i) for i in profiles}
     fits = np.zeros((P, 2, 3))
     covs = np.full((P, 2, 3, 3), np.nan)
     ok = np.zeros((P, 2), dtype=bool)
     rms = np.full((P, 2), np.nan)
     inl = np.zeros((P, 2), dtype=np.int64)
     npt = np.zeros((P, 2), dtype=np.int64)
-    secs = np.zeros(P)
-    ids = (joint.workpiece_a, joint.workpiece_b)
+    secs = np.full(P, np.nan)
+    ids = matcher.ids
     for i in range(P):
+        if i not in todo:
+            continue
         T = scan.poses[i]
         model = views.model_at(T)
-        t0 = time.perf_counter()
         if not all(w in model for w in ids):
-            secs[i] = time.perf_counter() - t0
+            secs[i] = 0.0
             continue
         key = id(model)
         if key not in prepared:
             # the fill-side corners focus the edge evidence on the joint (a far edge that differs
             # from the design must not drag the gap)
             c = designed_corners_in_scan_plane(joint, T)
-            prepared[key] = prepare_scene(model, workpieces=ids, gap_mm=joint.gap_width_mm, options=assoc,
-                                          focus={ids[0]: c[0][None], ids[1]: c[2][None]})
-        sm = prepared[key]
+            prepared[key] = matcher.prepare(model, {ids[0]: c[0][None], ids[1]: c[2][None]})
         t0 = time.perf_counter()
-        result = model_profile(sm, scan.profile(i))
+        result = matcher.fit(prepared[key], scan.profile(i))
         secs[i] = time.perf_counter() - t0
         for k, w in enumerate(ids):
-            fit = result.workpieces.get(w)
+            fit = result.get(w)
             if fit is None:
                 continue
             fits[i, k] = fit.pose.as_array()
             covs[i, k] = fit.covariance
-            ok[i, k] = bool(fit.ok and result.ok)
+            ok[i, k] = bool(fit.ok)
             rms[i, k], inl[i, k], npt[i, k] = fit.rms_mm, fit.inliers, fit.n_points
         if progress:
             progress(i + 1, P)
-    return perceived_joint(joint, scan.poses, fits, covs, ok, rms, inl, npt, sensor_sigma_mm=spec.sigma_range_mm,
-                           method="default", seconds=secs, checks=options.checks)
+    t0 = time.perf_counter()
+    pj = perceived_joint(joint, scan.poses, fits, covs, ok, rms, inl, npt, sensor_sigma_mm=spec.sigma_range_mm,
+                         method=method, seconds=secs, checks=options.checks,
+                         pose_sigma_mm=options.sensor_pose_sigma_mm, pose_sigma_deg=options.sensor_pose_sigma_deg)
+    # the joint model's own cost, shared out over the modelled profiles
+    share = (time.perf_counter() - t0) / max(1, len(todo))
+    return replace(pj, seconds=pj.seconds + share)

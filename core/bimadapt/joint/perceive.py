@@ -139,12 +139,16 @@ def _apply(pose, p) -> np.ndarray:
 
 def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=None, inliers=None, n_points=None,
                     sensor_sigma_mm: float = 0.02, method: str = "", seconds=None,
-                    checks: PerceptionChecks = PerceptionChecks()) -> PerceivedJoint:
+                    checks: PerceptionChecks = PerceptionChecks(), pose_sigma_mm: float = 0.0,
+                    pose_sigma_deg: float = 0.0) -> PerceivedJoint:
     """Assemble the perceived joint of P profiles from the per-profile workpiece fits.
 
     poses : (P, 4, 4) T_world_sensor; fits : (P, 2, 3) (x, z, theta) of A and B; covariances :
     (P, 2, 3, 3) (NaN when the method gives none); statuses : (P, 2) True when the fit succeeded;
     rms_mm / inliers / n_points : (P, 2) fit quality (optional).
+    pose_sigma_mm / pose_sigma_deg : 1-sigma error of each recorded sensor pose (robot repeatability,
+    hand-eye calibration), isotropic; it moves the whole profile, so it adds to the gap centre's
+    uncertainty (by sigma_mm and by range x sigma_rad) but not to the width.
     """
     poses = np.asarray(poses, dtype=np.float64)
     P = len(poses)
@@ -174,11 +178,14 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
     that = t / np.where(w > 0, w, 1.0)[:, None]
     nhat = np.column_stack([-that[:, 1], that[:, 0]])
     c13 = ccov[:, 0] + ccov[:, 2]
-    centre_cov = 0.25 * c13
+    rng = np.linalg.norm(0.5 * (cs[:, 0] + cs[:, 2]), axis=1)
+    pose_var = pose_sigma_mm ** 2 + (rng * np.radians(pose_sigma_deg)) ** 2
+    centre_cov = 0.25 * c13 + pose_var[:, None, None] * np.eye(2)
     sig_lat = np.sqrt(np.einsum("pi,pij,pj->p", that, centre_cov, that))
     sig_dep = np.sqrt(np.einsum("pi,pij,pj->p", nhat, centre_cov, nhat))
     sig_w = np.sqrt(np.einsum("pi,pij,pj->p", that, c13, that))
     sig_ang = np.degrees(np.sqrt(np.einsum("pi,pij,pj->p", nhat, c13, nhat)) / np.where(w > 0, w, np.nan))
+    sig_ang = np.sqrt(sig_ang ** 2 + pose_sigma_deg ** 2)
 
     # deviation from the design, in the scan plane
     dcentre = 0.5 * (cs[:, 0] + cs[:, 2]) - 0.5 * (designed[:, 0] + designed[:, 2])
