@@ -1,0 +1,303 @@
+"""Marker pose from all detected corners jointly (PnP), with the planar two-fold ambiguity resolved
+explicitly and a covariance on every pose.
+
+A planar target seen near fronto-parallel has two poses that reproject almost equally well: the
+true one and one mirrored in tilt about the line of sight (IPPE, Collins and Bartoli 2014, returns
+both in closed form). With one tag's four corners on a square, image noise of a few tenths of a
+pixel can make the wrong one fit better. That is what the dissertation saw as large vertical errors
+near 0 deg marker yaw (section 2.3, Figs 2.6 and 2.8): the flip tilts the marker by several degrees,
+and any point offset from the marker centre (a tooth, a level line) moves by lever x tilt. Handling:
+1. both IPPE solutions are refined (Levenberg-Marquardt on all corners of all tags of the marker);
+2. the lower reprojection error wins unless the other is within ``ambiguity_ratio``; then
+3. in a sequence, the solution nearer in rotation to the previous frame's pose wins (temporal
+   consistency); otherwise the pose is flagged ambiguous and its covariance is the two-solution
+   mixture's, so the uncertainty tells the truth;
+4. a board of tags spread over its plane makes the second minimum much worse (its ratio grows), so
+   boards are rarely ambiguous.
+
+Covariance (6, 6), order (x, y, z mm, rx, ry, rz deg): a perturbation T' = [exp([phi]) R, t + rho] of
+T_camera_marker, rho in the camera frame, phi a small rotation about camera axes. It is
+sigma^2 (J^T J)^-1 from the Jacobian J (2n x 6) of the reprojected corners, sigma^2 the larger of
+``pixel_sigma_px``^2 and the residual variance SSE / (2n - 6).
+
+Example::
+
+    from bimadapt.localize.pose import estimate_marker_pose
+    mp = estimate_marker_pose(detections, marker, camera)
+    if mp.ok: print(mp.T_camera_marker[:3, 3], mp.sigma_mm)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..frames import geodesic_deg, make_pose, matrix_to_euler_xyz
+from .camera import Camera
+from .errors import CameraFileError
+from .tags import Marker
+
+STATUS_OK = "ok"
+STATUS_NOT_DETECTED = "not_detected"
+STATUS_TOO_FEW_TAGS = "too_few_tags"
+STATUS_BAD_FIT = "bad_fit"
+
+
+@dataclass(frozen=True)
+class PoseOptions:
+    """PnP settings.
+
+    pixel_sigma_px: floor of the corner noise used for the covariance (default 0.1 px: corner
+    errors on the default image model are ~0.05 px RMS plus biases of similar size); ambiguity_ratio: the second IPPE solution counts as a rival when its
+    RMS is below ratio x the best (default 1.5); max_rms_px: a fit worse than this is rejected as
+    a misdetection (default 1.0 px; sound fits are ~0.05 px); min_tags: fewest detected tags of the marker (default 1);
+    temporal_max_deg: a prior further than this from both solutions is ignored (default 30 deg).
+    """
+
+    pixel_sigma_px: float = 0.1
+    ambiguity_ratio: float = 1.5
+    max_rms_px: float = 1.0
+    min_tags: int = 1
+    temporal_max_deg: float = 30.0
+
+
+@dataclass(frozen=True)
+class MarkerPose:
+    """The pose of one marker in one image.
+
+    status: 'ok', 'not_detected' (no tag of the marker seen: out of view or occluded),
+    'too_few_tags', 'bad_fit'. When not ok, T_camera_marker and covariance are None.
+    T_camera_marker: (4, 4) mm; covariance: (6, 6) (x, y, z mm, rx, ry, rz deg), see module doc;
+    rms_px: reprojection RMS; tag_ids: tags used; ambiguous: a rival solution was within the ratio;
+    resolved_by: 'unique', 'reprojection' or 'temporal'; alternative: the rival pose (4, 4) or None;
+    ratio: rival RMS / best RMS.
+    """
+
+    marker: str
+    status: str
+    T_camera_marker: np.ndarray | None = None
+    covariance: np.ndarray | None = None
+    rms_px: float = float("nan")
+    tag_ids: tuple[int, ...] = ()
+    ambiguous: bool = False
+    resolved_by: str = ""
+    alternative: np.ndarray | None = None
+    alternative_rms_px: float = float("nan")
+    ratio: float = float("nan")
+
+    @property
+    def ok(self) -> bool:
+        return self.status == STATUS_OK
+
+    @property
+    def sigma_mm(self) -> np.ndarray:
+        """(3,) 1-sigma of x, y, z in the camera frame, mm."""
+        return np.sqrt(np.diag(self.covariance)[:3])
+
+    @property
+    def sigma_deg(self) -> np.ndarray:
+        """(3,) 1-sigma of small rotations about camera x, y, z, deg."""
+        return np.sqrt(np.diag(self.covariance)[3:])
+
+
+def _skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _exp_so3(w) -> np.ndarray:
+    import cv2
+
+    return cv2.Rodrigues(np.asarray(w, dtype=np.float64).reshape(3, 1))[0]
+
+
+def _project(camera: Camera, R, t, obj) -> np.ndarray:
+    import cv2
+
+    rv = cv2.Rodrigues(np.asarray(R, dtype=np.float64))[0]
+    uv, _ = cv2.projectPoints(obj.reshape(-1, 1, 3), rv, np.asarray(t, np.float64).reshape(3, 1), camera.K, camera.dist)
+    return uv.reshape(-1, 2)
+
+
+def pose_jacobian(camera: Camera, T, obj) -> np.ndarray:
+    """(2n, 6) Jacobian of the projected points w.r.t. (rho mm, phi rad), central differences.
+
+    T : (4, 4) T_camera_marker; obj : (n, 3) mm marker-frame points.
+    """
+    R, t = T[:3, :3], T[:3, 3]
+    J = np.zeros((2 * len(obj), 6))
+    for k in range(6):
+        h = 1e-2 if k < 3 else 1e-6
+        d = np.zeros(6)
+        d[k] = h
+        up = _project(camera, _exp_so3(d[3:]) @ R, t + d[:3], obj)
+        dn = _project(camera, _exp_so3(-d[3:]) @ R, t - d[:3], obj)
+        J[:, k] = ((up - dn) / (2 * h)).ravel()
+    return J
+
+
+def pose_covariance(camera: Camera, T, obj, sse: float, options: PoseOptions = PoseOptions()) -> np.ndarray:
+    """(6, 6) covariance (x, y, z mm, rx, ry, rz deg) of a PnP pose; see the module doc."""
+    J = pose_jacobian(camera, T, obj)
+    dof = J.shape[0] - 6
+    s2 = max(options.pixel_sigma_px**2, sse / dof if dof > 0 else 0.0)
+    C = s2 * np.linalg.pinv(J.T @ J)
+    S = np.diag([1.0, 1.0, 1.0, 180.0 / np.pi, 180.0 / np.pi, 180.0 / np.pi])
+    return S @ C @ S
+
+
+def _pose_delta(Ta, Tb) -> np.ndarray:
+    """(6,) (rho mm, phi deg) taking Ta to Tb in the covariance's parametrisation."""
+    import cv2
+
+    dR = Tb[:3, :3] @ Ta[:3, :3].T
+    phi = cv2.Rodrigues(dR)[0].ravel()
+    return np.concatenate([Tb[:3, 3] - Ta[:3, 3], np.degrees(phi)])
+
+
+def _correspondences(detections, marker: Marker):
+    obj, img, used = [], [], []
+    ids = set(marker.tag_ids)
+    for d in detections:
+        if d.tag_id in ids:
+            obj.append(marker.tag(d.tag_id).corners())
+            img.append(np.asarray(d.corners, dtype=np.float64))
+            used.append(d.tag_id)
+    if not used:
+        return None, None, ()
+    return np.concatenate(obj), np.concatenate(img), tuple(used)
+
+
+def estimate_marker_pose(detections, marker: Marker, camera: Camera, options: PoseOptions = PoseOptions(),
+                         prior: np.ndarray | None = None) -> MarkerPose:
+    """Pose of ``marker`` in ``camera`` from every detected corner of its tags.
+
+    detections : sequence of TagDetection (other markers' tags are ignored); prior : (4, 4)
+    T_camera_marker of the previous frame, or None. Never raises for a missing marker: the status says so.
+    """
+    import cv2
+
+    if not camera.calibrated:
+        raise CameraFileError(f"camera {camera.name!r}: not calibrated; refusing to estimate a pose")
+    obj, img, used = _correspondences(detections, marker)
+    if not used:
+        return MarkerPose(marker.name, STATUS_NOT_DETECTED)
+    if len(used) < options.min_tags:
+        return MarkerPose(marker.name, STATUS_TOO_FEW_TAGS, tag_ids=used)
+    if img.shape != (len(obj), 2) or not np.all(np.isfinite(img)):
+        raise ValueError("detections: corners must be finite (4, 2) arrays")
+    K, dist = camera.K, camera.dist
+    n, sols, rmss = len(obj), [], []
+    _, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, K, dist, flags=cv2.SOLVEPNP_IPPE)
+    for rv, tv in zip(rvecs, tvecs):
+        rv, tv = cv2.solvePnPRefineLM(obj, img, K, dist, rv.copy(), tv.copy())
+        R = cv2.Rodrigues(rv)[0]
+        T = make_pose(R, tv.ravel())
+        if T[2, 3] <= 0:
+            continue
+        res = _project(camera, R, tv.ravel(), obj) - img
+        sols.append(T)
+        rmss.append(float(np.sqrt(np.mean(np.sum(res**2, axis=1)))))
+    if not sols:
+        return MarkerPose(marker.name, STATUS_BAD_FIT, tag_ids=used)
+    order = np.argsort(rmss)
+    sols, rmss = [sols[i] for i in order], [rmss[i] for i in order]
+    best, alt = 0, None
+    ratio = float("inf")
+    if len(sols) > 1 and geodesic_deg(sols[0][:3, :3], sols[1][:3, :3]) > 1e-3:
+        alt = 1
+        ratio = rmss[1] / max(rmss[0], 1e-12)
+    ambiguous = alt is not None and ratio < options.ambiguity_ratio
+    resolved = "unique" if not ambiguous else "reprojection"
+    if ambiguous and prior is not None:
+        d = [geodesic_deg(prior[:3, :3], s[:3, :3]) for s in sols[:2]]
+        if min(d) < options.temporal_max_deg:
+            best = int(np.argmin(d))
+            resolved = "temporal"
+    other = None if alt is None else 1 - best
+    if rmss[best] > options.max_rms_px:
+        return MarkerPose(marker.name, STATUS_BAD_FIT, rms_px=rmss[best], tag_ids=used)
+    T = sols[best]
+    C = pose_covariance(camera, T, obj, rmss[best] ** 2 * n, options)
+    if ambiguous and resolved == "reprojection":
+        # two-solution mixture, weighted by each solution's likelihood under the corner noise
+        s2 = max(options.pixel_sigma_px**2, rmss[best] ** 2 * n / max(2 * n - 6, 1))
+        w = np.exp(-0.5 * n * (rmss[other] ** 2 - rmss[best] ** 2) / s2)
+        p = w / (1.0 + w)
+        dlt = _pose_delta(T, sols[other])
+        C = C + p * (1.0 - p) * np.outer(dlt, dlt)
+    return MarkerPose(
+        marker.name, STATUS_OK, T, C, rmss[best], used, bool(ambiguous), resolved,
+        None if other is None else sols[other], float("nan") if other is None else rmss[other], ratio,
+    )
+
+
+def pose_row(mp: MarkerPose) -> dict:
+    """A CSV row of a marker pose: x, y, z mm, rx, ry, rz deg (fixed-axis XYZ) and their 1-sigma."""
+    row = {"marker": mp.marker, "status": mp.status, "tags": "+".join(map(str, mp.tag_ids))}
+    if not mp.ok:
+        for k in ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg", "sx_mm", "sy_mm", "sz_mm", "srx_deg", "sry_deg", "srz_deg", "rms_px"):
+            row[k] = ""
+        row["ambiguous"] = ""
+        row["resolved_by"] = ""
+        return row
+    T = mp.T_camera_marker
+    rx, ry, rz = matrix_to_euler_xyz(T[:3, :3])
+    s = np.sqrt(np.diag(mp.covariance))
+    row.update({"x_mm": T[0, 3], "y_mm": T[1, 3], "z_mm": T[2, 3], "rx_deg": rx, "ry_deg": ry, "rz_deg": rz,
+                "sx_mm": s[0], "sy_mm": s[1], "sz_mm": s[2], "srx_deg": s[3], "sry_deg": s[4], "srz_deg": s[5],
+                "rms_px": mp.rms_px, "ambiguous": int(mp.ambiguous), "resolved_by": mp.resolved_by})
+    return row
+
+
+def point_covariance(mp: MarkerPose, p_marker) -> np.ndarray:
+    """(3, 3) covariance mm^2 in the camera frame of a marker-frame point p_marker (3,) mm (first order)."""
+    R = mp.T_camera_marker[:3, :3]
+    q = R @ np.asarray(p_marker, dtype=np.float64)
+    J = np.hstack([np.eye(3), -_skew(q) * np.pi / 180.0])
+    return J @ mp.covariance @ J.T
+
+
+POSE_CSV_COLUMNS = ("image", "marker", "status", "tags", "x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg",
+                    "sx_mm", "sy_mm", "sz_mm", "srx_deg", "sry_deg", "srz_deg", "rms_px", "ambiguous", "resolved_by")
+
+
+def marker_pose(camera, markers, images, out_csv, options: PoseOptions = PoseOptions(), detector=None, sequence: bool = True) -> list[dict]:
+    """CLI entry ``bimadapt localize marker-pose --camera camera.json --marker SPEC [--marker SPEC] IMAGE... -o poses.csv``.
+
+    camera : path or Camera; markers : Marker, SPEC string, or a list of them; images : paths, in
+    sequence order (sequence=True uses each marker's previous pose to resolve flips). Writes one row
+    per image and marker (POSE_CSV_COLUMNS; pose in the camera frame, mm and fixed-axis XYZ deg, with
+    1-sigma). An unreadable image gets status 'unreadable_image'; an unseen marker 'not_detected'.
+    """
+    from .camera import Camera, load_camera, read_gray
+    from .errors import ImageError
+    from .tags import DetectorOptions, Marker, detect_tags, parse_marker_spec
+    from .track import write_csv
+
+    cam = camera if isinstance(camera, Camera) else load_camera(camera)
+    if not cam.calibrated:
+        raise CameraFileError(f"camera {cam.name!r}: not calibrated")
+    ms = markers if isinstance(markers, (list, tuple)) else [markers]
+    ms = [m if isinstance(m, Marker) else parse_marker_spec(m) for m in ms]
+    if not ms:
+        raise ValueError("markers: need at least one marker")
+    det = detector or DetectorOptions()
+    rows, prior = [], {}
+    for path in images:
+        try:
+            img = read_gray(path)
+            if img.shape != (cam.height, cam.width):
+                raise ImageError(f"{path}: {img.shape[1]}x{img.shape[0]} is not the camera's {cam.width}x{cam.height}")
+        except ImageError:
+            for m in ms:
+                rows.append({**{k: "" for k in POSE_CSV_COLUMNS}, "image": str(path), "marker": m.name, "status": "unreadable_image"})
+            continue
+        dets = detect_tags(img, det)
+        for m in ms:
+            mp = estimate_marker_pose(dets, m, cam, options, prior=prior.get(m.name) if sequence else None)
+            if mp.ok:
+                prior[m.name] = mp.T_camera_marker
+            rows.append({"image": str(path), **pose_row(mp)})
+    write_csv(out_csv, rows, POSE_CSV_COLUMNS)
+    return rows
