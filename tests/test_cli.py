@@ -105,3 +105,29 @@ def test_outputs_get_ordinary_permissions_not_private_temp_file_ones(tmp_path):
         os.umask(mask)
     assert stat.S_IMODE(p.stat().st_mode) == 0o644
     assert [q.name for q in tmp_path.iterdir()] == ["x.txt"]
+
+
+def test_the_localize_commands_run_end_to_end_on_a_simulated_sequence(tmp_path, capsys):
+    out = tmp_path / "sim"
+    assert main(["localize", "simulate", "-o", str(out), "--frames", "2", "--calibration-frames", "24",
+                 "--checkerboards", "4"]) == 0
+    boards = sorted(str(p) for p in (out / "checkerboards").glob("*.png"))
+    assert main(["localize", "calibrate-camera", *boards, "-o", str(tmp_path / "cam.json")]) == 0
+    assert main(["localize", "track", "--rig", str(out / "rig.json"), "--site",
+                 str(ROOT / "ifc_samples" / "sites" / "trench_site.ifc"), str(out / "frames.csv"),
+                 "-o", str(tmp_path / "track")]) == 0
+    rows = (tmp_path / "track" / "track.csv").read_text().splitlines()
+    assert len(rows) == 3 and rows[0].startswith("frame,status")
+    frames = sorted(str(p) for p in (out / "frames").glob("*.png"))
+    assert main(["localize", "marker-pose", "--camera", str(out / "camera.json"), "--marker", "stick:id=3,size=584",
+                 *frames, "-o", str(tmp_path / "poses.csv")]) == 0
+
+
+def test_an_unreadable_image_gets_a_one_line_error_and_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"not a png")
+    cam = tmp_path / "cam.json"
+    assert main(["localize", "calibrate-camera", str(bad), "-o", str(cam)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "bad.png" in err
+    assert not cam.exists()

@@ -166,6 +166,34 @@ def _cmd_bench(args) -> int:
     return EXIT_OK
 
 
+def _cmd_localize(args) -> int:
+    from . import localize as L
+
+    c = args.loc_command
+    if c == "calibrate-camera":
+        cols, rows = (int(v) for v in args.board.lower().split("x"))
+        res = L.calibrate_camera(args.images, args.output, L.CheckerboardOptions(inner_corners=(cols, rows),
+                                 square_mm=args.square_mm), name=args.name)
+        print(f"{args.output}: camera calibrated from {len(res.used)} of {len(args.images)} image(s), "
+              f"RMS reprojection error {res.rms_px:.3f} px")
+    elif c == "marker-pose":
+        rows = L.marker_pose(args.camera, args.marker, args.images, args.output)
+        print(f"{args.output}: {len(rows)} pose row(s)")
+    elif c == "calibrate-mapping":
+        L.calibrate_mapping(args.rig, args.frames, args.output, sensors=args.sensors, knots=args.knots)
+        print(f"{args.output}: mapping calibrated")
+    elif c == "track":
+        results = L.track(args.rig, args.site, args.inputs, args.output, sensors=args.sensors)
+        good = sum(1 for r in results if getattr(r, "status", "") == "ok")
+        print(f"{args.output}: {len(results)} frame(s), {good} with a tooth pose; track.csv and track.png written")
+    else:
+        out = L.simulate(args.output, L.SimulationOptions(marker=args.marker, source=args.source, frames=args.frames,
+                         calibration_frames=args.calibration_frames, checkerboards=args.checkerboards,
+                         image_model=args.image_model, seed=args.seed))
+        print(f"{args.output}: simulated; " + ", ".join(f"{k}: {v}" for k, v in sorted(out.items())))
+    return EXIT_OK
+
+
 def _sensor(name):
     from . import BimAdaptError, profiler_preset as preset
 
@@ -210,6 +238,44 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--quick", action="store_true", help="a short run: fewer specimens")
     be.add_argument("--json", default=None, metavar="PATH", help="write the records as JSON")
     be.set_defaults(func=_cmd_bench)
+
+    lo = sub.add_parser("localize", help="camera-marker localization of a construction machine (chapter 2)")
+    los = lo.add_subparsers(dest="loc_command", required=True)
+    cc = los.add_parser("calibrate-camera", help="intrinsics from checkerboard images")
+    cc.add_argument("images", nargs="+", metavar="IMAGE")
+    cc.add_argument("--board", default="9x6", help="inner corners, COLSxROWS (default 9x6)")
+    cc.add_argument("--square-mm", type=float, default=30.0)
+    cc.add_argument("--name", default="")
+    cc.add_argument("-o", "--output", required=True, metavar="camera.json")
+    mp = los.add_parser("marker-pose", help="marker poses with uncertainty, per image, as CSV")
+    mp.add_argument("--camera", required=True, metavar="camera.json")
+    mp.add_argument("--marker", action="append", required=True, metavar="SPEC",
+                    help="NAME:id=3,size=584 (one tag) or NAME:ids=10-17,columns=4,size=230,gap=70 (a board)")
+    mp.add_argument("images", nargs="+", metavar="IMAGE")
+    mp.add_argument("-o", "--output", required=True, metavar="poses.csv")
+    cm = los.add_parser("calibrate-mapping", help="fit the bucket's generalized mapping from a sweep")
+    cm.add_argument("--rig", required=True, metavar="rig.json")
+    cm.add_argument("frames", nargs="+", metavar="FRAMES")
+    cm.add_argument("--sensors", default=None, metavar="sensors.csv")
+    cm.add_argument("--knots", type=int, default=None)
+    cm.add_argument("-o", "--output", required=True, metavar="mapping.json")
+    tr = los.add_parser("track", help="tooth pose, grade deviation and utility warnings per frame")
+    tr.add_argument("--rig", required=True, metavar="rig.json")
+    tr.add_argument("--site", default=None, metavar="site.ifc")
+    tr.add_argument("inputs", nargs="+", metavar="IMAGES_OR_VIDEO")
+    tr.add_argument("--sensors", default=None, metavar="sensors.csv")
+    tr.add_argument("-o", "--output", required=True, metavar="OUT")
+    ls = los.add_parser("simulate", help="rendered image sequences with ground truth")
+    ls.add_argument("-o", "--output", required=True, metavar="OUT")
+    ls.add_argument("--frames", type=int, default=20)
+    ls.add_argument("--calibration-frames", type=int, default=60)
+    ls.add_argument("--checkerboards", type=int, default=8)
+    ls.add_argument("--marker", default="tag", choices=("tag", "board"))
+    ls.add_argument("--source", default="cable_potentiometer", choices=("cable_potentiometer", "key_marker", "rotary_marker"))
+    ls.add_argument("--image-model", default="default", choices=("default", "low_light", "motion_blur"))
+    ls.add_argument("--seed", type=int, default=0)
+    for p_ in (cc, mp, cm, tr, ls):
+        p_.set_defaults(func=_cmd_localize)
 
     sc = sub.add_parser("scan", help="look at, convert and import scans")
     scs = sc.add_subparsers(dest="scan_command", required=True)
