@@ -141,7 +141,7 @@ def _simulate(case: Case):
     return scene, joint, spec, run
 
 
-def run_case(case: Case, method: str = "default", simulated=None) -> dict:
+def run_case(case: Case, method: str = "default", simulated=None, plots=None) -> dict:
     from .pipeline import PerceptionOptions, perceive
 
     scene, joint, spec, run = simulated or _simulate(case)
@@ -194,25 +194,73 @@ def run_case(case: Case, method: str = "default", simulated=None) -> dict:
         "floor_position_mm": floor_position_mm(spec, standoff),
     }
     rec["floor_ratio"] = rec["position_mean_mm"] / rec["floor_position_mm"] if rec["floor_position_mm"] > 0 else float("nan")
+    rec["table_bytes"] = int(getattr(pj, "table_bytes", 0))
+    if method == "default" and case.name.startswith(("specimen/", "specimen-realistic/")):
+        rec.update(_plan_record(pj, joint, truth, case, plots))
     return rec
 
 
-def run_bench(root: Path, quick: bool = False, methods=None, progress=None) -> dict:
+def _plan_record(pj, joint, truth, case: Case, plots) -> dict:
+    """Seed Tables 4.1-4.5: the plan's gap frames and fill area against the truth along the joint."""
+    from .pipeline import plan as plan_stage
+    from .plan.evaluate import plan_errors, plot_plan_errors
+
+    t0 = time.perf_counter()
+    fp = plan_stage(pj, joint)
+    per_profile_plan = (time.perf_counter() - t0) / max(1, pj.n_profiles)
+    planned = np.asarray(fp.ok, dtype=bool) & truth.valid
+    T_plan = np.where(planned[:, None, None], fp.T_world_gap, np.nan)
+    area_true = truth.area_normal_mm2 if truth.area_normal_mm2 is not None else truth.area_mm2
+    err = plan_errors(T_plan, truth.T_world_gap, np.where(planned, fp.section_area_mm2, np.nan), area_true,
+                      stations_mm=truth.stations_mm)
+    out = err.summary()
+    out["plan_area_mean_mm2"] = float(np.nanmean(np.abs(err.area_plan_mm2 - err.area_true_mm2)))
+    out["plan_waypoints"] = int(planned.sum())
+    out["plan_refused"] = fp.refused
+    total = 1000.0 * (pj.seconds + per_profile_plan)
+    out["ms_per_profile_total_median"] = float(np.nanmedian(total[truth.valid]))
+    if plots:
+        Path(plots).mkdir(parents=True, exist_ok=True)
+        plot_plan_errors(err, Path(plots) / (case.name.replace("/", "_") + ".png"), title=f"{case.name} ({case.condition})")
+    return out
+
+
+def run_bench(root: Path, quick: bool = False, methods=None, progress=None, only=None, plots=None) -> dict:
     """Every case with every method. ``quick``: fewer specimens, and MRCSM (seconds per profile on a
     Gocator profile, as the seed found) left out."""
     if methods is None:
         methods = tuple(m for m in METHODS if not (quick and m == "mrcsm"))
+    unknown = sorted(set(methods) - set(METHODS))
+    if unknown:
+        from .errors import BimAdaptError
+
+        raise BimAdaptError(f"bench: unknown method(s) {', '.join(unknown)} (known: {', '.join(METHODS)})")
     results = []
-    todo = cases(root, quick)
+    todo = [c for c in cases(root, quick) if not only or any(c.name.startswith(o) for o in only)]
     n, k = len(todo) * len(methods), 0
     for c in todo:
         sim = _simulate(c)
         for m in methods:
-            results.append(run_case(c, m, simulated=sim))
+            results.append(run_case(c, m, simulated=sim, plots=plots))
             k += 1
             if progress:
                 progress(k, n, results[-1])
     return {"results": results, "quick": quick, "methods": list(methods)}
+
+
+def plan_lines(report: dict) -> list[str]:
+    """The Tables 4.1-4.5 summary of the specimen records."""
+    rows = [r for r in report["results"] if "plan_position_mean_mm" in r]
+    if not rows:
+        return []
+    out = [f"{'case':34s} {'pos mean':>9s} {'pos sd':>7s} {'ori mean':>9s} {'ori sd':>7s} {'Y mean':>7s} {'Z mean':>7s} "
+           f"{'RotX':>6s} {'RotY':>6s} {'RotZ':>6s} {'area':>6s} {'ms tot':>7s}"]
+    for r in rows:
+        out.append(f"{r['case']:34s} {r['plan_position_mean_mm']:9.4f} {r['plan_position_std_mm']:7.4f} "
+                   f"{r['plan_orientation_mean_deg']:9.3f} {r['plan_orientation_std_deg']:7.3f} {r['y_mean_mm']:7.4f} "
+                   f"{r['z_mean_mm']:7.4f} {r['rot_x_mean_deg']:6.3f} {r['rot_y_mean_deg']:6.3f} {r['rot_z_mean_deg']:6.3f} "
+                   f"{r['plan_area_mean_mm2']:6.3f} {r['ms_per_profile_total_median']:7.2f}")
+    return out
 
 
 def summary_lines(report: dict) -> list[str]:

@@ -152,15 +152,20 @@ def _cmd_cell(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_bench, summary_lines, write_json
+    from .bench import plan_lines, run_bench, summary_lines, write_json
     from .demo import ROOT
 
     def progress(k, n, rec):
         print(f"[{k}/{n}] {rec['case']} {rec['method']}: {rec['profiles_fitted']}/{rec['profiles']} fitted, "
               f"position mean {rec['position_mean_mm']:.4f} mm", file=sys.stderr)
 
-    report = run_bench(ROOT, quick=args.quick, progress=progress)
+    methods = tuple(m.strip() for m in args.methods.split(",")) if args.methods else None
+    report = run_bench(ROOT, quick=args.quick, progress=progress, methods=methods, only=args.case, plots=args.plots)
     print("\n".join(summary_lines(report)))
+    lines = plan_lines(report)
+    if lines:
+        print("\nplans against the truth (seed Tables 4.1-4.5):")
+        print("\n".join(lines))
     if args.json:
         write_json(report, args.json)
     return EXIT_OK
@@ -237,6 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
     be = sub.add_parser("bench", help="accuracy and speed benchmark of the modelling stage (seeded cases)")
     be.add_argument("--quick", action="store_true", help="a short run: fewer specimens")
     be.add_argument("--json", default=None, metavar="PATH", help="write the records as JSON")
+    be.add_argument("--plots", default=None, metavar="DIR", help="write the per-specimen plan plots (Figs 4.32-4.34) here")
+    be.add_argument("--methods", default=None, help="comma-separated subset of default,seed-grcsm,mrcsm,cicp,icp")
+    be.add_argument("--case", action="append", default=None, help="run only cases whose name starts with this (repeatable)")
     be.set_defaults(func=_cmd_bench)
 
     lo = sub.add_parser("localize", help="camera-marker localization of a construction machine (chapter 2)")

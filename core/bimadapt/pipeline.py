@@ -230,3 +230,24 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     # the joint model's own cost, shared out over the modelled profiles
     share = (time.perf_counter() - t0) / max(1, len(todo))
     return replace(pj, seconds=pj.seconds + share)
+
+
+def plan(perceived: PerceivedJoint, joint: Joint, cell=None, calibrations=None):
+    """The planning stage: the adapted plan of ``joint`` from its perceived profiles (plan/).
+
+    Profiles that perception could not fit, or fitted but not well enough to fill on (uncertain
+    beyond the process tolerances), are bridged when their neighbours allow it, else the plan is
+    split or refused with the reason. The planner is the one of the joint's work type.
+    """
+    from .plan.perceived import from_perceived_joint
+    from .plan.planner import plan_joint
+
+    kwargs = {}
+    if calibrations is not None:
+        kwargs["calibrations"] = calibrations
+    if cell is not None:
+        from .plan.planner import FillPlanOptions
+        from .plan.speed import SpeedLimits
+
+        kwargs["options"] = FillPlanOptions(limits=SpeedLimits.from_cell(cell))
+    return plan_joint(from_perceived_joint(perceived, flag_uncertain=True), joint, **kwargs)
