@@ -45,6 +45,8 @@ class PerceptionOptions:
     checks: PerceptionChecks = field(default_factory=PerceptionChecks)
     reuse_mm: float = 1e-3
     reuse_deg: float = 1e-3
+    resolvable_gap_spacings: float = 2.0
+    """A perceived gap narrower than this many point spacings is flagged as a mismatch."""
     sensor_pose_sigma_mm: float = 0.0
     sensor_pose_sigma_deg: float = 0.0
     """1-sigma uncertainty of each recorded sensor pose that matching cannot see (robot repeatability,
@@ -100,6 +102,12 @@ class ExpectedViews:
         if self.uniform:
             self._cache.append((rel, model))
         return model
+
+
+def _spacing(spec, scan) -> float:
+    """The profiler's point spacing (mm) at the scan's median range."""
+    z = np.median(scan.points[:, 1]) if scan.n_points else spec.default_standoff_mm
+    return float(spec.x_spacing_at(float(z)))
 
 
 def _association_options(options: PerceptionOptions, spec):
@@ -226,7 +234,8 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     t0 = time.perf_counter()
     pj = perceived_joint(joint, scan.poses, fits, covs, ok, rms, inl, npt, sensor_sigma_mm=spec.sigma_range_mm,
                          method=method, seconds=secs, checks=options.checks,
-                         pose_sigma_mm=options.sensor_pose_sigma_mm, pose_sigma_deg=options.sensor_pose_sigma_deg)
+                         pose_sigma_mm=options.sensor_pose_sigma_mm, pose_sigma_deg=options.sensor_pose_sigma_deg,
+                         min_width_mm=options.resolvable_gap_spacings * _spacing(spec, scan))
     # the joint model's own cost, shared out over the modelled profiles
     share = (time.perf_counter() - t0) / max(1, len(todo))
     return replace(pj, seconds=pj.seconds + share)

@@ -140,7 +140,7 @@ def _apply(pose, p) -> np.ndarray:
 def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=None, inliers=None, n_points=None,
                     sensor_sigma_mm: float = 0.02, method: str = "", seconds=None,
                     checks: PerceptionChecks = PerceptionChecks(), pose_sigma_mm: float = 0.0,
-                    pose_sigma_deg: float = 0.0) -> PerceivedJoint:
+                    pose_sigma_deg: float = 0.0, min_width_mm: float = 0.0) -> PerceivedJoint:
     """Assemble the perceived joint of P profiles from the per-profile workpiece fits.
 
     poses : (P, 4, 4) T_world_sensor; fits : (P, 2, 3) (x, z, theta) of A and B; covariances :
@@ -149,6 +149,8 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
     pose_sigma_mm / pose_sigma_deg : 1-sigma error of each recorded sensor pose (robot repeatability,
     hand-eye calibration), isotropic; it moves the whole profile, so it adds to the gap centre's
     uncertainty (by sigma_mm and by range x sigma_rad) but not to the width.
+    min_width_mm : a perceived opening narrower than this (what the sensor resolves as a gap, e.g.
+    two point spacings) is not the designed joint seen but something lying over it: a mismatch.
     """
     poses = np.asarray(poses, dtype=np.float64)
     P = len(poses)
@@ -212,6 +214,10 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
             if not (np.isfinite(geom.width_opening[i]) and t[i] @ td[i] > 0):
                 flags[i] |= MISMATCH
                 why.append("perceived gap closed or inverted")
+            elif geom.width_opening[i] < min_width_mm:
+                flags[i] |= MISMATCH
+                why.append(f"perceived gap {geom.width_opening[i]:.2f} mm, narrower than the sensor resolves "
+                           f"({min_width_mm:.2f} mm): something covers the joint")
             pos_lim, ang_lim = pt.position_mm.half_width, pt.orientation_deg.half_width
             cov_ok = np.isfinite(sig_lat[i]) and np.isfinite(sig_ang[i])
             if cov_ok and (checks.coverage * max(sig_lat[i], sig_dep[i]) > pos_lim or checks.coverage * sig_ang[i] > ang_lim):
