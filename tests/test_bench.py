@@ -33,3 +33,11 @@ def test_a_record_holds_every_documented_key():
         assert k in rec, k
     assert rec["profiles"] == 6 and rec["profiles_valid"] >= 4
     assert math.isfinite(rec["floor_position_mm"])
+
+
+def test_the_arbitrary_object_record_reports_how_many_of_the_four_poses_were_found():
+    from bimadapt.bench import run_arbitrary_object
+
+    rec = run_arbitrary_object("icp")  # the fast baseline: this checks the protocol, not the figure
+    assert rec["profiles"] == 4 and 0 <= rec["found"] <= 4
+    assert rec["found"] + rec["gross_errors"] == 4

@@ -226,6 +226,91 @@ def _plan_record(pj, joint, truth, case: Case, plots) -> dict:
     return out
 
 
+ARBITRARY_BELIEF = ((40.0, -30.0, 8.0), (-60.0, 25.0, -12.0), (25.0, 50.0, 15.0), (-35.0, -45.0, -6.0))
+"""The robot's erroneous belief of the object's pose at each of the four poses (x, z mm, theta deg in
+the scan plane): inside the seed's +-364.5 mm / +-45 deg windows (3.6.1.1)."""
+
+
+def run_arbitrary_object(method: str = "default") -> dict:
+    """Case (a), seed 3.6.1 / Table 3.3: the arbitrary object at four poses, Hokuyo (+-45 deg), one
+    scan each, the model fed an erroneous pose; errors of the object's pose in the scan plane."""
+    from .decompose.raycast import RayCaster
+    from .decompose.visibility import VisibilityOptions, default_line_of_sight, visible_surfaces
+    from .frames import make_pose, rot_y, transform_points
+    from .match import options as O
+    from .match.associate import model_profile, prepare_scene
+    from .match.cicp import cicp_match
+    from .match.icp import icp_match
+    from .match.types import Pose2D
+    from .sense import asbuilt as AB
+    from .sense.profiler import preset
+    from .sense.simulate import IDEAL, simulate_scan
+
+    spec = preset("hokuyo-urg04lx").with_(half_angle_deg=45.0)
+    errs, angs, ms, fails = [], [], [], 0
+    for k in range(4):
+        ab = AB.arbitrary_object(pose=k)
+        T = ab.T_world_sensor
+        sim = simulate_scan(ab.meshes, spec, T[None], conditions=IDEAL, seed=500 + k)
+        pts = sim.scan.profile(0)
+        # the design: the object where the robot believes it is, the board and table as built
+        bx, bz, bt = ARBITRARY_BELIEF[k]
+        T_err = T @ make_pose(rot_y(-bt), [bx, 0.0, bz]) @ np.linalg.inv(T)
+        v, f = ab.meshes["object"]
+        design = {"object": (transform_points(T_err, v), f), **{o: ab.meshes[o] for o in ab.meshes if o != "object"}}
+        vis = visible_surfaces(None, T, spec, default_line_of_sight(spec), caster=RayCaster(design),
+                               options=VisibilityOptions(max_incidence_deg=spec.max_incidence_deg))
+        model = {o: p for o, p in vis.polylines.items() if p}
+        t0 = time.perf_counter()
+        if method == "default":
+            # the object is a minority of the scan (the board behind fills the rest)
+            assoc = O.AssociationOptions().with_(scene=O.BNB_ARBITRARY_OBJECT, scene_min_inlier_fraction=0.15,
+                                                 refine=O.RefineOptions(sigma_mm=spec.sigma_range_mm))
+            # one object that moved against its static surroundings: register it alone (the board's
+            # points are then unexpected); its scene fit is the object's fit
+            sm = prepare_scene({"object": model["object"]}, workpieces=("object",), options=assoc)
+            res = model_profile(sm, pts)
+            fit = res.scene if res.scene.ok else None
+        elif method in ("seed-grcsm", "mrcsm"):
+            from .match.associate import model_profile_grcsm, prepare_scene_grcsm
+
+            opts = O.GRCSM_ARBITRARY_OBJECT if method == "seed-grcsm" else O.mrcsm(O.GRCSM_ARBITRARY_OBJECT)
+            res = model_profile_grcsm(prepare_scene_grcsm(model, ("object",), 100.0, opts), pts)
+            fit = res.scene if res.ok else None
+        elif method == "cicp":
+            _, comps = cicp_match(model, pts, components=("object",), opts=O.CicpOptions(n_clusters=3))
+            fit = comps["object"]
+        else:
+            fit = icp_match([p for ls in model.values() for p in ls], pts, O.IcpOptions())
+        ms.append(1000.0 * (time.perf_counter() - t0))
+        if fit is None or not fit.ok:
+            fails += 1
+            continue
+        # true pose of the object in the scan plane vs the believed one moved by the fit
+        x, z, th = ab.params["pose"]
+        true = Pose2D(x, z, th)
+        belief = Pose2D(bx, bz, bt).compose(true)  # the design was moved by the belief error about the sensor
+        got = fit.pose.compose(belief)
+        errs.append(np.hypot(got.x - true.x, got.z - true.z))
+        angs.append(abs((got.theta - true.theta + 180.0) % 360.0 - 180.0))
+    errs, angs = np.array(errs), np.array(angs)
+    gross = int(np.sum((errs > 10.0) | (angs > 5.0))) + fails
+    return {
+        "case": "arbitrary-object", "method": method, "condition": "ideal", "sensor": spec.name,
+        "profiles": 4, "profiles_fitted": int(len(errs)), "no_fit": fails, "found": int(np.sum((errs <= 10.0) & (angs <= 5.0))),
+        "ms_per_profile_median": float(np.median(ms)), "ms_per_profile_p95": float(np.percentile(ms, 95)),
+        "position_mean_mm": float(errs.mean()) if len(errs) else float("nan"),
+        "position_std_mm": float(errs.std()) if len(errs) else float("nan"),
+        "position_max_mm": float(errs.max()) if len(errs) else float("nan"),
+        "angle_mean_deg": float(angs.mean()) if len(angs) else float("nan"),
+        "angle_max_deg": float(angs.max()) if len(angs) else float("nan"),
+        "lateral_mean_mm": float("nan"), "lateral_max_mm": float("nan"), "depth_mean_mm": float("nan"),
+        "depth_max_mm": float("nan"), "width_mean_mm": float("nan"), "area_mean_mm2": float("nan"),
+        "gross_errors": gross, "covered_2sigma": float("nan"), "floor_position_mm": float("nan"),
+        "subsampled": False,
+    }
+
+
 def run_bench(root: Path, quick: bool = False, methods=None, progress=None, only=None, plots=None) -> dict:
     """Every case with every method. ``quick``: fewer specimens, and MRCSM (seconds per profile on a
     Gocator profile, as the seed found) left out."""
@@ -237,6 +322,11 @@ def run_bench(root: Path, quick: bool = False, methods=None, progress=None, only
 
         raise BimAdaptError(f"bench: unknown method(s) {', '.join(unknown)} (known: {', '.join(METHODS)})")
     results = []
+    if not only or any("arbitrary-object".startswith(o) for o in only):
+        for m in methods:
+            results.append(run_arbitrary_object(m))
+            if progress:
+                progress(len(results), len(methods), results[-1])
     todo = [c for c in cases(root, quick) if not only or any(c.name.startswith(o) for o in only)]
     n, k = len(todo) * len(methods), 0
     for c in todo:

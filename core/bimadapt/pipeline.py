@@ -115,8 +115,13 @@ def _association_options(options: PerceptionOptions, spec):
 
     if options.association is not None:
         return options.association
+    from .match.types import SearchWindow
+
     base = AssociationOptions()
-    return base.with_(scene=base.scene.with_(sigma_mm=spec.sigma_range_mm),
+    # the dissertation's windows: +-102.4 mm / +-45 deg with the Gocator (4.4), +-121.5 mm with the
+    # Hokuyo (3.6.2)
+    window = SearchWindow(121.5, 121.5, 45.0) if spec.kind == "scanning" else base.scene.window
+    return base.with_(scene=base.scene.with_(sigma_mm=spec.sigma_range_mm, window=window),
                       refine=base.refine.with_(sigma_mm=spec.sigma_range_mm, max_incidence_deg=spec.max_incidence_deg))
 
 
