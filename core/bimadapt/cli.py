@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_REFUSED, BimAdaptError
+from .errors import EXIT_OK, EXIT_REFUSED, BimAdaptError
 
 EXIT_INTERNAL = 3
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import CellFileError, OutputError
+from ..errors import CellFileError
 from ..frames import invert, pose_from_xyzabc, pose_to_xyzabc
 from ..sense.profiler import PRESETS, ProfilerSpec
 

@@ -17,26 +17,16 @@ from __future__ import annotations
 
 import math
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import GeometryError, MetadataError, ModelFileError
-from ..frames import euler_xyz_to_matrix, is_rigid, make_pose
 from . import schema as S
-from .scene import (
-    Bound,
-    ConstructionTolerances,
-    Dispenser,
-    FillSpec,
-    Joint,
-    ProcessTolerances,
-    Scene,
-    Uncertainties,
-    Workpiece,
-)
+from .metadata import joint_from_metadata, joint_property_values
+from .scene import Bound, Joint, Scene, Workpiece
 
 # The arc chord error of the tessellation, mm: far below any sensor's resolution.
 CHORD_ERROR_MM = 0.005
@@ -265,78 +255,11 @@ def _read_joint(f, path, e, objects, mm, deg) -> Joint:
     task = fill_tasks[0]
     tr = _Reader(path, _psets_of(task), f"task {_element_label(task)} of joint {e.GlobalId}", mm, deg)
 
-    corners = np.array([rd.get(J, f"CornerP{i}") for i in range(1, 5)], dtype=np.float64)
-    T = _placement_mm(e, mm)
-    fill_side = rd.get(J, "FillSide")
-    corners, T = orient_to_fill_side(corners, T, fill_side)
-    t = tr.get(F, "ToolToGapTranslation")
-    r = tr.get(F, "ToolToGapRotation")
-    fill = FillSpec(
-        work_type=tr.get(F, "WorkType"),
-        profile=tr.get(F, "FillProfile"),
-        depth_to_width=tr.get(F, "DepthToWidthRatio"),
-        material=tr.get(F, "FillerMaterial"),
-        specific_volume_mm3_g=tr.get(F, "SpecificVolume"),
-        dispenser=Dispenser(
-            flowrate_mm3_s=tr.get(F, "FlowRate"),
-            nozzle_outer_width_mm=tr.get(F, "NozzleOuterWidth"),
-            orifice_area_mm2=tr.get(F, "NozzleOrificeArea"),
-        ),
-        T_gap_tool=make_pose(euler_xyz_to_matrix(*r), t),
-        sensor_step_mm=tr.get(F, "SensorStep"),
-        task_id=task.GlobalId,
-        task_name=task.Name or "",
+    return joint_from_metadata(
+        rd.get, tr.get, id=e.GlobalId, name=e.Name or e.GlobalId, workpiece_a=a.GlobalId, workpiece_b=b.GlobalId,
+        T_world_joint=_placement_mm(e, mm), task_id=task.GlobalId, task_name=task.Name or "",
+        where=f"{path}: joint {label}",
     )
-    joint = Joint(
-        id=e.GlobalId, name=e.Name or e.GlobalId,
-        kind=rd.get(J, "JointKind"), preparation=rd.get(J, "EdgePreparation"),
-        workpiece_a=a.GlobalId, workpiece_b=b.GlobalId,
-        gap_width_mm=rd.get(J, "GapWidth"), gap_depth_mm=rd.get(J, "GapDepth"),
-        corners=corners, length_mm=rd.get(J, "JointLength"), T_world_joint=T, fill=fill,
-        process=ProcessTolerances(rd.get(P, "Position"), rd.get(P, "Orientation"), rd.get(P, "FillVolume")),
-        construction=ConstructionTolerances(rd.get(C, "GapWidth"), rd.get(C, "Position"), rd.get(C, "Angle")),
-        uncertainty=Uncertainties(
-            robot_position_mm=rd.get(U, "RobotPosition"), robot_orientation_deg=rd.get(U, "RobotOrientation"),
-            placement_position_mm=rd.get(U, "PlacementPosition"),
-            placement_orientation_deg=rd.get(U, "PlacementOrientation"),
-            geometry_mm=rd.get(U, "WorkpieceGeometry"),
-        ),
-        fill_side=fill_side,
-    )
-    check_joint(joint, f"{path}: joint {label}")
-    return joint
-
-
-def orient_to_fill_side(corners, T, fill_side):
-    """Turn a '-Y' joint frame 180 deg about its z so that y points to the fill side.
-
-    The corners' (x, y) flip sign with the frame, and A/B keep their corners: g x (p3 - p1) then
-    points to +y in the new frame exactly when it pointed to -y in the old one.
-    """
-    if fill_side == "+Y":
-        return corners, T
-    flip = make_pose(np.diag([-1.0, -1.0, 1.0]))
-    return -corners, T @ flip
-
-
-def check_joint(joint: Joint, where: str) -> None:
-    """Semantic checks that the types alone cannot express; raise MetadataError naming ``where``."""
-    J = S.PREFIX + "Joint"
-    if not is_rigid(joint.T_world_joint, 1e-5):
-        raise MetadataError(f"{where}: placement is not a rigid frame")
-    p1, p2, p3, p4 = joint.corners
-    t = p3 - p1
-    if np.linalg.norm(t) <= 0:
-        raise MetadataError(f"{where}: {J}.CornerP1 and CornerP3 coincide")
-    # g = +z in the joint frame: g x t = (-t_y, t_x); it must point to +y (the fill side).
-    if t[0] <= 0:
-        raise MetadataError(
-            f"{where}: {J}.CornerP1/CornerP3: g x (p3 - p1) must point to the fill side (+y): p3 must lie at larger x than p1"
-        )
-    if p2[1] >= p1[1] or p4[1] >= p3[1]:
-        raise MetadataError(f"{where}: {J}.CornerP2/CornerP4 must lie below p1/p3 (away from the fill side)")
-    if joint.length_mm <= 0:
-        raise MetadataError(f"{where}: {J}.JointLength must be positive")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -526,33 +449,6 @@ class _Writer:
         self.f.createIfcRelDefinesByProperties(self.guid(f"rel:{key}:{pset_name}"), None, None, None, [obj], ps)
 
 
-def joint_property_values(joint: Joint) -> dict:
-    """{pset: {property: value}} of a Joint, in mm/deg, the inverse of reading (fill side '+Y')."""
-    J, P, C, U, F = (S.PREFIX + n for n in ("Joint", "ProcessTolerances", "ConstructionTolerances", "Uncertainty", "FillTask"))
-    from ..frames import matrix_to_euler_xyz
-
-    fill, un = joint.fill, joint.uncertainty
-    return {
-        J: {"JointKind": joint.kind, "EdgePreparation": joint.preparation, "GapWidth": joint.gap_width_mm,
-            "GapDepth": joint.gap_depth_mm, "JointLength": joint.length_mm, "FillSide": "+Y",
-            **{f"CornerP{i + 1}": tuple(joint.corners[i]) for i in range(4)}},
-        P: {"Position": joint.process.position_mm, "Orientation": joint.process.orientation_deg,
-            "FillVolume": joint.process.volume_pct},
-        C: {"GapWidth": joint.construction.gap_width_mm, "Position": joint.construction.position_mm,
-            "Angle": joint.construction.angle_deg},
-        U: {"RobotPosition": un.robot_position_mm, "RobotOrientation": un.robot_orientation_deg,
-            "PlacementPosition": un.placement_position_mm, "PlacementOrientation": un.placement_orientation_deg,
-            "WorkpieceGeometry": un.geometry_mm},
-        F: {"WorkType": fill.work_type, "FillProfile": fill.profile, "DepthToWidthRatio": fill.depth_to_width,
-            "FillerMaterial": fill.material, "SpecificVolume": fill.specific_volume_mm3_g,
-            "FlowRate": fill.dispenser.flowrate_mm3_s, "NozzleOuterWidth": fill.dispenser.nozzle_outer_width_mm,
-            "NozzleOrificeArea": fill.dispenser.orifice_area_mm2,
-            "ToolToGapTranslation": tuple(float(v) for v in fill.T_gap_tool[:3, 3]),
-            "ToolToGapRotation": matrix_to_euler_xyz(fill.T_gap_tool[:3, :3]),
-            "SensorStep": fill.sensor_step_mm},
-    }
-
-
 def write_ifc(path, name: str, elements: list[ElementDesign], joints: list[JointDesign],
               schema: str = "IFC4", length_unit: str = "MILLIMETRE", stamp: str = "2026-01-01T00:00:00") -> None:
     """Write a joint model with embedded metadata, deterministically (fixed GUIDs and time stamp)."""
@@ -567,7 +463,6 @@ def write_ifc(path, name: str, elements: list[ElementDesign], joints: list[Joint
         rep = w.profile_solid(el.profile, el.extrusion_mm) if el.profile else w.mesh_rep(*el.mesh)
         w.api.geometry.assign_representation(f, product=e, representation=rep)
         made[el.key] = e
-    J = S.PREFIX + "Joint"
     for jd in joints:
         jt = jd.joint
         e = w.create(jd.ifc_class, jt.name, key=f"joint:{jd.key}", predefined_type="USERDEFINED")

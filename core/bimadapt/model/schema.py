@@ -200,7 +200,6 @@ def build_ids():
         purpose="Check that a model carries what bimadapt needs to sense, adapt and fill its joints.",
     )
     for pset in PSETS.values():
-        anchor = props(pset.name)[0]
         spec = ids.Specification(
             name=f"{pset.name} on every {'joint' if pset.on == 'joint' else 'fill task'}",
             ifcVersion=["IFC4", "IFC4X3_ADD2"],

@@ -15,8 +15,6 @@ Example::
 
 from __future__ import annotations
 
-import math
-import os
 import re
 from pathlib import Path
 
@@ -24,19 +22,10 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import GeometryError, MetadataError, ModelFileError
-from ..frames import euler_xyz_to_matrix, invert, make_pose
+from ..frames import invert
 from . import schema as S
-from .scene import (
-    Bound,
-    ConstructionTolerances,
-    Dispenser,
-    FillSpec,
-    Joint,
-    ProcessTolerances,
-    Scene,
-    Uncertainties,
-    Workpiece,
-)
+from .metadata import joint_from_metadata
+from .scene import Bound, Joint, Scene, Workpiece
 
 SCHEMA_DIR = Path(__file__).resolve().parent / "usdschema"
 _registered = False
@@ -124,7 +113,7 @@ def write_usd(path, scene: Scene, meters_per_unit: float = 0.001, up_axis: str =
             prim.SetCustomDataByKey("bimadapt:sourceId", oid)
             prim.SetCustomDataByKey("bimadapt:sourceType", obj.type)
             paths[oid] = mesh.GetPath()
-        from .ifc import joint_property_values
+        from .metadata import joint_property_values
 
         for jid, joint in sorted(scene.joints.items(), key=lambda kv: kv[1].name):
             name = safe_name(joint.name)
@@ -271,9 +260,6 @@ def read_usd(path) -> Scene:
 
 
 def _read_joint(path, prim, cache, scale, objects) -> Joint:
-    from .ifc import check_joint, orient_to_fill_side
-
-    J, P, C, U, F = (S.PREFIX + n for n in ("Joint", "ProcessTolerances", "ConstructionTolerances", "Uncertainty", "FillTask"))
     g = lambda pset, name: _read_attr(path, prim, S.prop(pset, name), scale)  # noqa: E731
     applied = set(prim.GetAppliedSchemas())
     for pset in S.PSETS.values():
@@ -289,31 +275,13 @@ def _read_joint(path, prim, cache, scale, objects) -> Joint:
         if t not in objects:
             raise GeometryError(f"{path}: joint {prim.GetPath()}: {rel_name} {t} is not a mesh with geometry")
         wp.append(t)
-    T = _from_matrix(cache.GetLocalToWorldTransform(prim), scale)
-    corners = np.array([g(J, f"CornerP{i}") for i in range(1, 5)], dtype=np.float64)
-    fill_side = g(J, "FillSide")
-    corners, T = orient_to_fill_side(corners, T, fill_side)
     cd = prim.GetCustomData()
-    fill = FillSpec(
-        work_type=g(F, "WorkType"), profile=g(F, "FillProfile"), depth_to_width=g(F, "DepthToWidthRatio"),
-        material=g(F, "FillerMaterial"), specific_volume_mm3_g=g(F, "SpecificVolume"),
-        dispenser=Dispenser(g(F, "FlowRate"), g(F, "NozzleOuterWidth"), g(F, "NozzleOrificeArea")),
-        T_gap_tool=make_pose(euler_xyz_to_matrix(*g(F, "ToolToGapRotation")), g(F, "ToolToGapTranslation")),
-        sensor_step_mm=g(F, "SensorStep"),
+    return joint_from_metadata(
+        g, g, id=str(prim.GetPath()), name=prim.GetName(), workpiece_a=wp[0], workpiece_b=wp[1],
+        T_world_joint=_from_matrix(cache.GetLocalToWorldTransform(prim), scale),
         task_id=str(cd.get("bimadapt:taskId", "")), task_name=str(cd.get("bimadapt:taskName", "")),
+        where=f"{path}: joint {prim.GetPath()}",
     )
-    joint = Joint(
-        id=str(prim.GetPath()), name=prim.GetName(), kind=g(J, "JointKind"), preparation=g(J, "EdgePreparation"),
-        workpiece_a=wp[0], workpiece_b=wp[1], gap_width_mm=g(J, "GapWidth"), gap_depth_mm=g(J, "GapDepth"),
-        corners=corners, length_mm=g(J, "JointLength"), T_world_joint=T, fill=fill,
-        process=ProcessTolerances(g(P, "Position"), g(P, "Orientation"), g(P, "FillVolume")),
-        construction=ConstructionTolerances(g(C, "GapWidth"), g(C, "Position"), g(C, "Angle")),
-        uncertainty=Uncertainties(g(U, "RobotPosition"), g(U, "RobotOrientation"), g(U, "PlacementPosition"),
-                                  g(U, "PlacementOrientation"), g(U, "WorkpieceGeometry")),
-        fill_side=fill_side,
-    )
-    check_joint(joint, f"{path}: joint {prim.GetPath()}")
-    return joint
 
 
 def validate_usd_file(path) -> list[str]:
