@@ -195,7 +195,7 @@ def run_case(case: Case, method: str = "default", simulated=None, plots=None) ->
         "floor_position_mm": floor_position_mm(spec, standoff),
     }
     rec["floor_ratio"] = rec["position_mean_mm"] / rec["floor_position_mm"] if rec["floor_position_mm"] > 0 else float("nan")
-    rec["table_bytes"] = int(getattr(pj, "table_bytes", 0))
+    rec["table_mb"] = pj.table_bytes / 2 ** 20
     if method == "default" and case.name.startswith(("specimen/", "specimen-realistic/")):
         rec.update(_plan_record(pj, joint, truth, case, plots))
     return rec

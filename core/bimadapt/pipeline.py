@@ -243,7 +243,8 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
                          min_width_mm=options.resolvable_gap_spacings * _spacing(spec, scan))
     # the joint model's own cost, shared out over the modelled profiles
     share = (time.perf_counter() - t0) / max(1, len(todo))
-    return replace(pj, seconds=pj.seconds + share)
+    tables = sum(int(getattr(m, "nbytes", 0)) for m in prepared.values())
+    return replace(pj, seconds=pj.seconds + share, table_bytes=tables)
 
 
 def plan(perceived: PerceivedJoint, joint: Joint, cell=None, calibrations=None):

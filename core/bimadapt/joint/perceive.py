@@ -84,6 +84,7 @@ class PerceivedJoint:
     inliers: np.ndarray
     n_points: np.ndarray
     seconds: np.ndarray
+    table_bytes: int = 0
 
     @property
     def n_profiles(self) -> int:
