@@ -70,8 +70,8 @@ def build(out: Path) -> None:
         return e
 
     project = create("IfcProject", "Trench site", "project")
-    api.unit.assign_unit(f, units=[api.unit.add_si_unit(f, unit_type="LENGTHUNIT"),
-                                   api.unit.add_si_unit(f, unit_type="PLANEANGLEUNIT")])
+    units = [api.unit.add_si_unit(f, unit_type="LENGTHUNIT"), api.unit.add_si_unit(f, unit_type="PLANEANGLEUNIT")]
+    api.unit.assign_unit(f, units=units).Units = units  # the api keeps a set: fix the order
     model = api.context.add_context(f, context_type="Model")
     body = api.context.add_context(f, context_type="Model", context_identifier="Body", target_view="MODEL_VIEW", parent=model)
     site = create("IfcSite", "Site", "site")

@@ -323,7 +323,8 @@ class _Writer:
         area = self.api.unit.add_si_unit(f, unit_type="AREAUNIT", prefix="MILLI" if length_unit == "MILLIMETRE" else None)
         volume = self.api.unit.add_si_unit(f, unit_type="VOLUMEUNIT", prefix="MILLI" if length_unit == "MILLIMETRE" else None)
         angle = self.api.unit.add_conversion_based_unit(f, name="degree")
-        self.api.unit.assign_unit(f, units=[length, area, volume, angle])
+        assignment = self.api.unit.assign_unit(f, units=[length, area, volume, angle])
+        assignment.Units = [length, area, volume, angle]  # the api keeps a set: fix the order
         model = self.api.context.add_context(f, context_type="Model")
         self.body = self.api.context.add_context(
             f, context_type="Model", context_identifier="Body", target_view="MODEL_VIEW", parent=model
