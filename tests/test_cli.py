@@ -131,3 +131,37 @@ def test_an_unreadable_image_gets_a_one_line_error_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "bad.png" in err
     assert not cam.exists()
+
+
+def test_an_unknown_joint_id_gets_exit_2_and_nothing_written(tmp_path, capsys):
+    out = tmp_path / "scan.npz"
+    assert main(["simulate", str(SPECIMEN), "--joint", "nope", "--as-built", "straight", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown joint 'nope'" in err and str(SPECIMEN) in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_metadata_gets_exit_2_naming_the_property(tmp_path, capsys):
+    import ifcopenshell
+
+    f = ifcopenshell.open(str(SPECIMEN))
+    for ps in f.by_type("IfcPropertySet"):
+        if ps.Name == "BIMADAPT_FillTask":
+            ps.HasProperties = [p for p in ps.HasProperties if p.Name != "FlowRate"]
+    bad = tmp_path / "noflow.ifc"
+    f.write(str(bad))
+    assert main(["joints", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "BIMADAPT_FillTask.FlowRate: missing property" in err and "noflow.ifc" in err
+
+
+def test_a_workpiece_without_geometry_gets_exit_2(tmp_path, capsys):
+    import ifcopenshell
+
+    f = ifcopenshell.open(str(SPECIMEN))
+    rel = f.by_type("IfcRelConnectsWithRealizingElements")[0]
+    rel.RelatedElement.Representation = None
+    bad = tmp_path / "nobody.ifc"
+    f.write(str(bad))
+    assert main(["joints", str(bad)]) == 2
+    assert "has no Body geometry" in capsys.readouterr().err
