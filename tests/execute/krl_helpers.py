@@ -1,0 +1,119 @@
+"""Fill plans for the execute/ tests: a synthetic one built directly (fast, exact) and the shipped
+specimen's (left-right as-built, Gocator 2350, 10 mm step) through the real pipeline."""
+
+from __future__ import annotations
+
+import functools
+import re
+from pathlib import Path
+
+import numpy as np
+
+from bimadapt.frames import euler_xyz_to_matrix, frame_from_axes, invert, make_pose
+from bimadapt.plan.planner import FillPlan
+
+ROOT = Path(__file__).resolve().parents[2]
+GOLDEN = Path(__file__).resolve().parent / "golden"
+CREATED = "2026-12-14T00:00:00Z"
+
+
+def synthetic_plan(n=12, step=8.0, segments=((0, 5), (6, 12)), not_ok=(8,), speed=None, yaw_deg=20.0,
+                   joint_id="3xYz-joint/with spaces and a very long name"):
+    """A straight joint at ``yaw_deg`` in the world x-y plane, fill side +z, with a tool roll that
+    varies along it; waypoints outside ``segments`` are unplanned (NaN)."""
+    s = np.arange(n) * step
+    g = euler_xyz_to_matrix(0, 0, yaw_deg) @ [1.0, 0.0, 0.0]
+    nrm = np.array([0.0, 0.0, 1.0])
+    Tg = np.array([frame_from_axes(np.cross(nrm, g), nrm, g, [400.0, 100.0, 20.0] + si * g) for si in s])
+    roll = 3.0 * np.sin(s / 30.0)
+    Tt = np.array([T @ make_pose(euler_xyz_to_matrix(-30.0, 0.0, r), [0.0, 1.5, 0.0]) for T, r in zip(Tg, roll)])
+    v = np.linspace(25.0, 40.0, n) if speed is None else np.full(n, float(speed))
+    area = 239.0 / v
+    planned = np.zeros(n, bool)
+    for a, b in segments:
+        planned[a:b] = True
+    ok = planned.copy()
+    ok[list(not_ok)] = False
+    nan = np.where(planned, 0.0, np.nan)
+    reasons = tuple("" if ok[i] else ("gap 8.40 mm wider than the nozzle (8 mm)" if planned[i] else "not planned")
+                    for i in range(n))
+    P = planned[:, None, None]
+    return FillPlan(
+        joint_id=joint_id, work_type="caulking", stations_mm=s, T_world_gap=np.where(P, Tg, np.nan),
+        T_world_tool=np.where(P, Tt, np.nan), width_mm=4.0 + nan, area_mm2=area + nan, section_area_mm2=area + nan,
+        speed_mm_s=v + nan, flowrate_mm3_s=239.0 + nan, speed_percent=np.full(n, np.nan),
+        deposited_area_mm2=area + nan, deposited_area_sigma_mm2=np.full(n, np.nan),
+        deposited_volume_mm3=np.full(n, np.nan), deposited_volume_sigma_mm3=np.full(n, np.nan),
+        roll_correction_deg=roll, seepage_before_mm=np.full(n, np.nan), seepage_after_mm=np.full(n, np.nan),
+        ok=ok, reasons=reasons, segments=tuple(segments), length_mm=float(step * (n - 2)), volume_mm3=1000.0,
+        predicted_volume_mm3=1000.0, volume_sigma_mm3=0.0, mass_g=1.6, mass_sigma_g=0.0, duration_s=3.0,
+    )
+
+
+@functools.lru_cache(maxsize=1)
+def specimen_plan():
+    """The FillPlan of the shipped specimen over the left-right as-built (seed 4.4), default cell."""
+    from bimadapt.model import load_model
+    from bimadapt.model.cell import default_cell
+    from bimadapt.pipeline import perceive, plan
+    from bimadapt.sense.plan import PlanOptions
+    from bimadapt.sense.scenario import simulate_joint
+
+    scene = load_model(ROOT / "ifc_samples" / "specimen_butt_joint.ifc")
+    joint = next(iter(scene.joints.values()))
+    run = simulate_joint(scene, joint, "left-right", "gocator2350", seed=0, plan_options=PlanOptions(step_mm=10))
+    return plan(perceive(scene, joint, run.sim.scan), joint, cell=default_cell())
+
+
+# --- a small KRL reader, independent of the writer -------------------------------------------
+
+_DECL = re.compile(r"^DECL\s+FRAME\s+(\w+)\s*=\s*\{(.*)\}\s*$", re.I)
+_KV = re.compile(r"([XYZABC])\s+(-?\d+(?:\.\d+)?)")
+
+
+def read_frames(dat_text: str) -> dict:
+    """name (upper case) -> (4, 4) pose of every DECL FRAME in a .dat text."""
+    out = {}
+    for line in dat_text.splitlines():
+        m = _DECL.match(line.strip())
+        if m:
+            v = {k: float(x) for k, x in _KV.findall(m.group(2))}
+            R = euler_xyz_to_matrix(v["C"], v["B"], v["A"])
+            out[m.group(1).upper()] = make_pose(R, [v["X"], v["Y"], v["Z"]])
+    return out
+
+
+def read_program(folder: Path, main: str):
+    """Follow MAIN.src's calls in order; returns [(kind, target name, $VEL.CP m/s or None, C_DIS)]
+    of every motion and the frames of every .dat."""
+    frames = {}
+    for dat in folder.glob("*.dat"):
+        frames.update(read_frames(dat.read_text()))
+    moves = []
+
+    def run(module):
+        vel = None
+        text = (folder / f"{module}.src").read_text()
+        body = text.split("\nEND", 1)[0]
+        for line in body.splitlines():
+            t = line.strip()
+            m = re.match(r"^\$VEL\.CP\s*=\s*(\S+)$", t, re.I)
+            if m:
+                vel = float(m.group(1))
+                continue
+            m = re.match(r"^(PTP|LIN)\s+(\w+)(\s+C_DIS)?$", t, re.I)
+            if m:
+                moves.append((m.group(1).upper(), m.group(2).upper(), vel, bool(m.group(3))))
+                continue
+            m = re.match(r"^(\w+)\s*\(\s*\)$", t)
+            if m and (folder / f"{m.group(1)}.src").exists():
+                run(m.group(1))
+
+    run(main)
+    return moves, frames
+
+
+def base_targets(plan, cell):
+    """(N, 4, 4) planned tool frames in the dispenser robot's base."""
+    T_bw = invert(cell.robot(cell.dispenser.robot).T_world_base)
+    return np.einsum("ij,njk->nik", T_bw, plan.T_world_tool)

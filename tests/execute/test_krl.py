@@ -1,0 +1,286 @@
+"""KRL programs from fill plans: golden files, structure, limits, and a round trip of the targets."""
+
+import os
+import re
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from krl_helpers import CREATED, GOLDEN, base_targets, read_program, specimen_plan, synthetic_plan  # noqa: E402
+
+import bimadapt  # noqa: E402
+from bimadapt.execute.krl import KrlOptions, build_krl, kuka_abc, sanitize_name, write_krl  # noqa: E402
+from bimadapt.frames import euler_xyz_to_matrix, geodesic_deg  # noqa: E402
+from bimadapt.model.cell import Frame, FrameRef, PressureOutput, default_cell  # noqa: E402
+
+MODEL = "ifc_samples/specimen_butt_joint.ifc"
+
+
+def frames_cell():
+    """The default cell with base and tool as frames and a pressure-controlled dispenser."""
+    cell = default_cell()
+    robots = tuple(
+        replace(r, base=FrameRef(frame=Frame(10.0, -5.0, 0.0, 0.0, 0.0, 0.0)),
+                tool=FrameRef(frame=Frame(0.0, 0.0, 210.0, 0.0, 30.0, 0.0)))
+        if r.name == cell.dispenser.robot else r for r in cell.robots)
+    return replace(cell, robots=robots, dispenser=replace(cell.dispenser, pressure=PressureOutput(1, 25.0)))
+
+
+def _norm(text: str) -> str:
+    return text.replace(f"bimadapt {bimadapt.__version__}:", "bimadapt VERSION:")
+
+
+_NUM = re.compile(r"-?\d+\.\d+")
+
+
+def _same(text: str, golden: str, tol: float) -> bool:
+    """Equal text; with ``tol`` > 0, decimals may differ by up to tol (floating-point noise of the
+    perception chain across CPUs), everything else must match exactly."""
+    if tol == 0:
+        return text == golden
+    a, b = _NUM.split(text), _NUM.split(golden)
+    if a != b:
+        return False
+    x, y = [float(v) for v in _NUM.findall(text)], [float(v) for v in _NUM.findall(golden)]
+    return len(x) == len(y) and all(abs(u - v) <= tol for u, v in zip(x, y))
+
+
+def _check_golden(paths, folder, tol: float = 0.0):
+    regen = os.environ.get("BIMADAPT_REGEN_GOLDEN") == "1"
+    for p in paths:
+        g = GOLDEN / folder / p.name
+        text = _norm(p.read_bytes().decode("ascii"))
+        if regen:
+            g.parent.mkdir(parents=True, exist_ok=True)
+            g.write_bytes(text.encode("ascii"))
+        assert g.exists(), f"golden file {g} missing (BIMADAPT_REGEN_GOLDEN=1 writes it)"
+        assert _same(text, g.read_bytes().decode("ascii"), tol), f"{p.name} differs from {g}"
+    names = {p.name for p in paths}
+    assert names == {g.name for g in (GOLDEN / folder).iterdir()}
+
+
+def test_the_specimen_program_matches_its_golden_files(tmp_path):
+    paths = write_krl(specimen_plan(), default_cell(), tmp_path, model=MODEL, created=CREATED)
+    _check_golden(paths, "specimen", tol=5e-3)
+
+
+def test_a_program_with_frames_and_pressure_matches_its_golden_files(tmp_path):
+    paths = write_krl(synthetic_plan(), frames_cell(), tmp_path, name="CAULK_J1", model="synthetic.ifc",
+                      created=CREATED)
+    _check_golden(paths, "frames_pressure")
+
+
+def _structure(folder: Path, max_lines: int):
+    files = sorted(folder.iterdir())
+    declared = {}
+    defs = {}
+    for f in files:
+        raw = f.read_bytes()
+        assert raw.endswith(b"\r\n")
+        assert raw.count(b"\n") == raw.count(b"\r\n"), f"{f.name}: a line without CRLF"
+        assert b"\r\r" not in raw
+        lines = raw.decode("ascii").split("\r\n")[:-1]
+        assert len(lines) <= max_lines, f"{f.name}: {len(lines)} lines"
+        assert lines[0] == "&ACCESS RVP" and lines[1] == "&REL 1"
+        code = [ln.strip() for ln in lines[2:] if ln.strip() and not ln.strip().startswith(";")]
+        folds = [ln.strip() for ln in lines if ln.strip().startswith(";FOLD") or ln.strip().startswith(";ENDFOLD")]
+        assert sum(x.startswith(";FOLD") for x in folds) == sum(x.startswith(";ENDFOLD") for x in folds)
+        if f.suffix == ".src":
+            depth = 0
+            for ln in code:
+                if re.match(r"^(GLOBAL\s+)?DEF\s", ln):
+                    assert depth == 0
+                    depth += 1
+                    name = re.match(r"^(?:GLOBAL\s+)?DEF\s+(\w+)\s*\(", ln).group(1)
+                    assert name.upper() not in defs, f"{name} defined twice"
+                    defs[name.upper()] = f
+                elif ln == "END":
+                    assert depth == 1
+                    depth -= 1
+                else:
+                    assert depth == 1, f"{f.name}: code outside DEF..END: {ln}"
+            assert depth == 0
+            first_def = next(ln for ln in code if ln.startswith("DEF"))
+            assert first_def.startswith(f"DEF {f.stem}(")
+        else:
+            assert code[0] == f"DEFDAT {f.stem}" and code[-1] == "ENDDAT"
+            assert sum(ln.startswith("DEFDAT") for ln in code) == 1
+            for ln in code[1:-1]:
+                m = re.match(r"^DECL FRAME (\w+)=\{", ln)
+                assert m, ln
+                assert m.group(1).upper() not in declared, f"{m.group(1)} declared twice"
+                declared[m.group(1).upper()] = f
+    ident = re.compile(r"^[A-Za-z_$][A-Za-z0-9_$]{0,23}$")
+    for name in list(declared) + list(defs):
+        assert ident.match(name), name
+    return files, declared, defs
+
+
+def test_the_program_is_balanced_and_declares_every_name_once(tmp_path):
+    cell = default_cell()
+    write_krl(specimen_plan(), cell, tmp_path, model=MODEL, created=CREATED)
+    files, declared, defs = _structure(tmp_path, 1400)
+    used = set()
+    for f in files:
+        if f.suffix != ".src":
+            continue
+        for ln in f.read_text().splitlines():
+            m = re.match(r"^\s*(PTP|LIN)\s+(\w+)", ln)
+            if m:
+                used.add(m.group(2).upper())
+            m = re.match(r"^\s*(\w+)\s*\(\s*\)\s*$", ln)
+            if m:
+                assert m.group(1).upper() in defs, f"call of undefined {m.group(1)}"
+    assert used == set(declared)
+
+
+def test_dispenser_switches_only_by_path_triggers_and_is_off_at_every_exit(tmp_path):
+    cell = frames_cell()
+    prog = build_krl(synthetic_plan(), cell, name="CAULK_J1", created=CREATED)
+    n_out = cell.dispenser.on_output
+    main = prog.files["CAULK_J1.src"]
+    for fname, text in prog.files.items():
+        if fname.endswith(".src") and fname != "CAULK_J1.src":
+            plain = [ln for ln in text.splitlines() if re.match(r"^\s*\$OUT\[", ln)]
+            assert not plain, f"{fname}: plain $OUT assignment in the path: {plain}"
+            on = [ln for ln in text.splitlines() if f"DO $OUT[{n_out}]=TRUE" in ln]
+            off = [ln for ln in text.splitlines() if f"DO $OUT[{n_out}]=FALSE" in ln]
+            assert len(on) == len(off) == 1 and on[0].startswith("TRIGGER WHEN DISTANCE=0 DELAY=")
+            assert off[0].startswith("TRIGGER WHEN DISTANCE=1 DELAY=")
+    # normal end: the off routine after the last part; error stop: an interrupt on $STOPMESS
+    body = main.split("\nEND\n")[0].splitlines()
+    assert body.index("CAULK_J1_OFF ( )") > max(i for i, ln in enumerate(body) if ln.startswith("CAULK_J1_S"))
+    assert "INTERRUPT DECL 2 WHEN $STOPMESS==TRUE DO CAULK_J1_OFF ( )" in main
+    off = main.split("DEF CAULK_J1_OFF( )")[1]
+    assert f"$OUT[{n_out}]=FALSE" in off and "$ANOUT[1]=0.0" in off
+    assert "$ANOUT[1]=0.5000" in main  # 12.5 psi at 25 psi per unit
+    assert "BAS (#INITMOV,0 )" in main and "$ADVANCE=3" in main
+    assert "$BASE=XBASE" in main and "$TOOL=XTOOL" in main
+    assert "DECL FRAME XTOOL={X 0.0000,Y 0.0000,Z 210.0000,A 0.0000,B 30.0000,C 0.0000}" in prog.files["CAULK_J1.dat"]
+
+
+def test_lin_targets_read_back_equal_the_planned_tool_frames(tmp_path):
+    plan, cell = specimen_plan(), default_cell()
+    prog_paths = write_krl(plan, cell, tmp_path, model=MODEL, created=CREATED)
+    moves, frames = read_program(tmp_path, prog_paths[0].stem)
+    want = base_targets(plan, cell)
+    fills = [m for m in moves if m[1].startswith("XW")]
+    idx = [int(m[1][2:]) for m in fills]
+    planned = [i for a, b in plan.segments for i in range(a, b)]
+    assert idx == planned
+    for m, i in zip(fills, idx):
+        T = frames[m[1]]
+        assert np.linalg.norm(T[:3, 3] - want[i, :3, 3]) <= 0.01
+        assert geodesic_deg(T[:3, :3], want[i, :3, :3]) <= 0.01
+    # the first move is a PTP to the approach point at the safe height, then LIN down
+    assert moves[0][0] == "PTP" and moves[1][0] == "LIN"
+    h = cell.motion.safe_approach_height_mm
+    a = plan.segments[0][0]
+    assert abs(np.linalg.norm(frames[moves[0][1]][:3, 3] - want[a, :3, 3]) - h) < 0.01
+    up = plan.T_world_gap[a, :3, 1] @ np.linalg.inv(cell.dispenser_robot.T_world_base[:3, :3]).T
+    assert np.allclose((frames[moves[0][1]][:3, 3] - want[a, :3, 3]) / h, up, atol=1e-3)
+
+
+def test_speeds_keep_the_planned_travel_time_within_the_limits(tmp_path):
+    plan, cell = specimen_plan(), default_cell()
+    write_krl(plan, cell, tmp_path, name="SPEC", created=CREATED)
+    moves, frames = read_program(tmp_path, "SPEC")
+    fills = [m for m in moves if m[1].startswith("XW")]
+    limit = cell.path_speed_limit_mm_s(cell.dispenser.robot)
+    ori = cell.motion.orientation_speed_limit_deg_s
+    for (_, n0, _, _), (_, n1, v, cdis) in zip(fills[:-1], fills[1:]):
+        i, j = int(n0[2:]), int(n1[2:])
+        want = 2.0 / (1.0 / plan.speed_mm_s[i] + 1.0 / plan.speed_mm_s[j])
+        assert v * 1000.0 == pytest.approx(want, abs=1e-3)
+        assert v * 1000.0 <= limit
+        A, B = frames[n0], frames[n1]
+        seconds = np.linalg.norm(B[:3, 3] - A[:3, 3]) / (v * 1000.0)
+        assert geodesic_deg(A[:3, :3], B[:3, :3]) / seconds <= ori
+    assert all(m[3] for m in fills[1:-1]) and not fills[0][3] and not fills[-1][3]
+
+
+def test_speeds_beyond_the_cell_limit_are_clamped_and_noted():
+    cell = default_cell()
+    prog = build_krl(synthetic_plan(speed=400.0), cell, name="FAST", created=CREATED)
+    vels = [float(x) for t in prog.files.values() for x in re.findall(r"\$VEL\.CP=(\S+)", t)]
+    assert max(vels) == pytest.approx(cell.path_speed_limit_mm_s(cell.dispenser.robot) / 1000.0)
+    assert prog.notes and "path speed limit" in prog.notes[0]
+    assert "; note: segment 1: move 0: 400.00 mm/s lowered to 205.00" in prog.files["FAST.src"]
+
+
+def test_turns_beyond_the_orientation_speed_limit_lower_the_move_speed():
+    plan = synthetic_plan(speed=40.0)
+    T = plan.T_world_tool.copy()
+    T[3, :3, :3] = T[3, :3, :3] @ euler_xyz_to_matrix(0.0, 0.0, 30.0)  # 30 deg over 8 mm
+    cell = default_cell()
+    prog = build_krl(replace(plan, T_world_tool=T), cell, name="TURN")
+    part = prog.files["TURN_S1P1.src"].splitlines()
+    v = float(part[part.index("LIN XW0003 C_DIS") - 1].split("=")[1]) * 1000.0
+    turn = geodesic_deg(T[2, :3, :3], T[3, :3, :3])
+    assert v == pytest.approx(cell.motion.orientation_speed_limit_deg_s * 8.0 / turn, rel=1e-4)
+    assert any("orientation speed limit" in n for n in prog.notes)
+
+
+def test_a_long_path_is_split_into_parts_that_still_read_back(tmp_path):
+    plan, cell = synthetic_plan(n=400, step=2.0, segments=((0, 400),), not_ok=()), default_cell()
+    paths = write_krl(plan, cell, tmp_path, name="LONG", options=KrlOptions(max_lines=150))
+    _structure(tmp_path, 150)
+    assert len(paths) > 8
+    moves, frames = read_program(tmp_path, "LONG")
+    fills = [m for m in moves if m[1].startswith("XW")]
+    assert [int(m[1][2:]) for m in fills] == list(range(400))
+    want = base_targets(plan, cell)
+    err = max(np.linalg.norm(frames[m[1]][:3, 3] - want[int(m[1][2:]), :3, 3]) for m in fills)
+    assert err <= 0.01
+    assert sum("DO $OUT[1]=TRUE" in p.read_text() for p in paths) == 1
+
+
+def test_a_b_c_are_kuka_z_y_x_angles():
+    R = euler_xyz_to_matrix(10.0, -20.0, 30.0)  # fixed X, Y, Z = C, B, A
+    assert np.allclose(kuka_abc(R), (30.0, -20.0, 10.0))
+    assert np.allclose(Frame(0, 0, 0, 30.0, -20.0, 10.0).T[:3, :3], R)
+
+
+@pytest.mark.parametrize("text, want", [
+    ("1pbe48e0TOyAqG_LifLW1E", "J1pbe48e0TOyAqG_LifLW1E"),
+    ("joint-A/B 2", "joint_A_B_2"),
+    ("END", "JEND"),
+])
+def test_sanitizing_names_from_joint_ids(text, want):
+    assert sanitize_name(text) == want
+
+
+def test_sanitized_long_names_fit_and_stay_distinct():
+    a = sanitize_name("/World/Specimen/Joints/joint_left_01", 18)
+    b = sanitize_name("/World/Specimen/Joints/joint_left_02", 18)
+    assert a != b and len(a) == len(b) == 18 and re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", a)
+
+
+def test_rejecting_a_refused_plan():
+    plan = replace(synthetic_plan(), refused="no segment can be planned: no usable profile", segments=())
+    with pytest.raises(ValueError, match="plan: refused"):
+        build_krl(plan, default_cell())
+
+
+@pytest.mark.parametrize("name", ["1ABC", "A-B", "THIS_NAME_IS_FAR_TOO_LONG", "LIN"])
+def test_rejecting_a_bad_program_name(name):
+    with pytest.raises(ValueError, match="name"):
+        build_krl(synthetic_plan(), default_cell(), name=name)
+
+
+def test_rejecting_a_cell_without_dispenser():
+    with pytest.raises(ValueError, match="cell"):
+        build_krl(synthetic_plan(), replace(default_cell(), dispenser=None))
+
+
+def test_rejecting_a_plan_whose_segment_lacks_frames():
+    plan = synthetic_plan()
+    T = plan.T_world_tool.copy()
+    T[2] = np.nan
+    with pytest.raises(ValueError, match="segment"):
+        build_krl(replace(plan, T_world_tool=T), default_cell())
