@@ -43,7 +43,7 @@ _API = {
     "read_profiles_csv": "sense.scanfile", "write_profiles_csv": "sense.scanfile",
     "read_point_cloud": "sense.scanfile", "write_point_cloud": "sense.scanfile", "SliceOptions": "sense.scanfile",
     "truth_path": "sense.scanfile", "cell_summary": ("model.cell", "summary"),
-    "run_demo": "demo", "write_text": ("atomic", "write_text"),
+    "run_demo": "demo", "adapt": "pipeline", "perceive": "pipeline", "plan": "pipeline", "write_text": ("atomic", "write_text"),
     # the perceived joint
     "profile_geometry": "joint.profile",
 }

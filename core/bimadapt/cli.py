@@ -151,6 +151,35 @@ def _cmd_cell(args) -> int:
     return EXIT_OK
 
 
+def _cmd_adapt(args) -> int:
+    from . import adapt
+
+    res = adapt(args.model, args.joint, args.scan, args.out, cell_path=args.cell, force=args.force)
+    fp, pj = res.plan, res.perceived
+    summary = {
+        "joint": pj.joint_id, "profiles": pj.n_profiles, "usable": int(pj.ok.sum()),
+        "waypoints": int(sum(bool(k) for k in fp.ok)), "length_mm": fp.length_mm, "volume_mm3": fp.volume_mm3,
+        "duration_s": fp.duration_s, "refused": res.refused, "refusals": list(res.refusals), "quality": res.quality,
+        "files": {k: [str(x) for x in v] if isinstance(v, list) else str(v) for k, v in res.files.items()},
+    }
+    if args.json:
+        from .pipeline import _finite
+
+        print(json.dumps(_finite(summary), indent=2))
+    else:
+        print(f"joint {pj.joint_id}: {summary['usable']}/{pj.n_profiles} profiles usable, {summary['waypoints']} waypoints, "
+              f"{fp.length_mm:.1f} mm, {fp.volume_mm3:.0f} mm3 of filler, {fp.duration_s:.1f} s")
+        q = res.quality
+        print(f"quality: construction tolerances {'met' if q['construction_tolerances_met'] else 'NOT met'} "
+              f"({q['profiles_beyond_construction_tolerances']} profile(s) beyond)")
+        for r in res.refusals:
+            print(f"refused: {r}")
+        print(f"wrote {args.out}: " + ", ".join(sorted(res.files)))
+    if res.refused and not args.force:
+        return EXIT_REFUSED
+    return EXIT_OK
+
+
 def _cmd_bench(args) -> int:
     from .bench import plan_lines, run_bench, summary_lines, write_json
     from .demo import ROOT
@@ -238,6 +267,16 @@ def build_parser() -> argparse.ArgumentParser:
     ce = sub.add_parser("cell", help="check a robot cell file and summarise it")
     ce.add_argument("cell", metavar="CELL.toml")
     ce.set_defaults(func=_cmd_cell)
+
+    ad = sub.add_parser("adapt", help="model + scan -> perceived joint, adapted plan, KRL and tables")
+    ad.add_argument("model", metavar="MODEL")
+    ad.add_argument("--joint", default=None, help="joint id (default: the model's only joint)")
+    ad.add_argument("--scan", required=True, metavar="SCAN.npz")
+    ad.add_argument("--cell", default=None, metavar="CELL.toml", help="robot cell (default: the dissertation's)")
+    ad.add_argument("--out", required=True, metavar="DIR")
+    ad.add_argument("--force", action="store_true", help="write the KRL even when the checks refuse it")
+    ad.add_argument("--json", action="store_true", help="machine-readable summary")
+    ad.set_defaults(func=_cmd_adapt)
 
     be = sub.add_parser("bench", help="accuracy and speed benchmark of the modelling stage (seeded cases)")
     be.add_argument("--quick", action="store_true", help="a short run: fewer specimens")

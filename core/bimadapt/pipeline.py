@@ -266,3 +266,134 @@ def plan(perceived: PerceivedJoint, joint: Joint, cell=None, calibrations=None):
 
         kwargs["options"] = FillPlanOptions(limits=SpeedLimits.from_cell(cell))
     return plan_joint(from_perceived_joint(perceived, flag_uncertain=True), joint, **kwargs)
+
+
+@dataclass(frozen=True, eq=False)
+class AdaptResult:
+    """What ``adapt`` did: the perceived joint, the plan, the verdicts and the files written."""
+
+    perceived: PerceivedJoint
+    plan: object
+    refusals: tuple
+    quality: dict
+    files: dict
+    seconds: dict
+
+    @property
+    def refused(self) -> bool:
+        return bool(self.refusals)
+
+
+def refusals_of(perceived: PerceivedJoint, fill_plan, joint: Joint, min_coverage: float = 0.9) -> list[str]:
+    """Why no robot program may be written (empty: it may).
+
+    Refused: a plan the planner refused; perception uncertainty beyond the process tolerances at a
+    planned waypoint; a gap too narrow or too wide for the nozzle; a scan that leaves less than
+    ``min_coverage`` of the joint's length planned. A speed clamped to a limit is reported (it over-fills
+    locally), not refused; construction deviations never refuse: adapting to them is the point.
+    """
+    from .joint.perceive import UNCERTAIN
+
+    out = []
+    if fill_plan.refused:
+        out.append(f"plan refused: {fill_plan.refused}")
+    planned = np.all(np.isfinite(np.asarray(fill_plan.T_world_tool)), axis=(1, 2))
+    if planned.any() and (perceived.flags[planned] & UNCERTAIN).any():
+        n = int(np.sum((perceived.flags[planned] & UNCERTAIN) > 0))
+        out.append(f"perception uncertainty beyond the process tolerances at {n} planned waypoint(s)")
+    s = np.asarray(fill_plan.stations_mm)[planned]
+    covered = float(s.max() - s.min()) / joint.length_mm if len(s) > 1 else 0.0
+    if covered < min_coverage:
+        out.append(f"the plan covers {100 * covered:.0f} % of the joint's {joint.length_mm:g} mm (need "
+                   f"{100 * min_coverage:.0f} %): the scan does not cover the joint")
+    infeasible = sorted({r for r in fill_plan.reasons if r and ("too narrow" in r or "too wide" in r)})
+    if infeasible:
+        out.append("infeasible: " + "; ".join(infeasible[:3]))
+    return out
+
+
+def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool = False, created: str | None = None,
+          options: PerceptionOptions = PerceptionOptions(), progress=None) -> AdaptResult:
+    """Model, joint and scan -> perceived joint, adapted plan, and into ``out_dir``: joint.csv,
+    plan.json, plan.csv, plan_frames.json (COMPAS) and, unless refused (or ``force``), the KRL pair."""
+    import datetime
+    import json
+    from pathlib import Path
+
+    from . import __version__
+    from .atomic import write_text
+    from .execute.export import write_compas_frames, write_plan_csv
+    from .execute.krl import write_krl
+    from .model import load_model
+    from .model.cell import default_cell, load_cell
+    from .plan.planner import write_joint_table
+    from .sense.scanfile import read_scan
+
+    t = {}
+    t0 = time.perf_counter()
+    scene = load_model(model_path)
+    joint = scene.joint(joint_id) if joint_id else _only_joint(scene, model_path)
+    scan = read_scan(scan_path)
+    cell = load_cell(cell_path) if cell_path else default_cell()
+    t["load_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pj = perceive(scene, joint, scan, options=options, progress=progress)
+    t["perceive_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    fp = plan(pj, joint, cell=cell)
+    t["plan_s"] = time.perf_counter() - t0
+    refusals = refusals_of(pj, fp, joint)
+    from .joint.perceive import DEVIATION
+
+    ok = np.asarray(fp.ok, dtype=bool)
+    quality = {
+        "construction_tolerances_met": bool(not (pj.flags[pj.ok] & DEVIATION).any()),
+        "profiles_beyond_construction_tolerances": int(np.sum((pj.flags & DEVIATION) > 0)),
+        "width_mm": [float(np.nanmin(pj.geometry.width_opening)), float(np.nanmax(pj.geometry.width_opening))]
+        if pj.ok.any() else None,
+        "max_deviation_mm": float(np.nanmax(pj.deviation_mm[pj.ok])) if pj.ok.any() else None,
+    }
+    out = Path(out_dir)
+    created = created or datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
+    files = {"joint.csv": write_joint_table(fp, out / "joint.csv"),
+             "plan.csv": write_plan_csv(fp, out / "plan.csv"),
+             "plan_frames.json": write_compas_frames(fp, out / "plan_frames.json")}
+    if not refusals or force:
+        if not fp.refused:
+            files["krl"] = write_krl(fp, cell, out, model=str(model_path), created=created)
+    summary = {
+        "format": "bimadapt-plan", "version": 1, "bimadapt": __version__, "created": created,
+        "model": str(model_path), "joint": joint.id, "scan": str(scan_path), "work_type": joint.fill.work_type,
+        "profiles": pj.n_profiles, "profiles_usable": int(pj.ok.sum()), "waypoints_planned": int(ok.sum()),
+        "length_mm": fp.length_mm, "volume_mm3": fp.volume_mm3, "mass_g": fp.mass_g, "duration_s": fp.duration_s,
+        "refused": bool(refusals), "refusals": refusals, "forced": bool(force and refusals),
+        "quality": quality, "timings_s": t,
+        "waypoints": [{"s_mm": r["s_mm"], "x_mm": r["x_mm"], "y_mm": r["y_mm"], "z_mm": r["z_mm"],
+                       "speed_mm_s": r["speed_mm_s"], "area_mm2": r["area_mm2"], "ok": r["ok"], "reason": r["reason"]}
+                      for r in fp.table_rows()],
+    }
+    files["plan.json"] = write_text(out / "plan.json", json.dumps(_finite(summary), indent=1, allow_nan=False) + "\n")
+    return AdaptResult(pj, fp, tuple(refusals), quality, files, t)
+
+
+def _finite(v):
+    """JSON-ready: NaN and inf become null, numpy scalars plain numbers, paths strings."""
+    import math
+
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def _only_joint(scene, path):
+    from .errors import UnknownJointError
+
+    if len(scene.joints) != 1:
+        raise UnknownJointError(f"{path}: holds {len(scene.joints)} joints; name one with --joint")
+    return next(iter(scene.joints.values()))

@@ -1,0 +1,57 @@
+"""The whole chain on the shipped specimen: perceive, plan, and adapt's outputs and refusals."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bimadapt.cli import main
+from bimadapt.sense.scanfile import Scan, read_scan, write_scan
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECIMEN = ROOT / "ifc_samples" / "specimen_butt_joint.ifc"
+
+
+@pytest.fixture(scope="module")
+def left_right(tmp_path_factory):
+    out = tmp_path_factory.mktemp("lr") / "lr.npz"
+    assert main(["simulate", str(SPECIMEN), "--as-built", "left-right", "--seed", "3", "-o", str(out)]) == 0
+    return out
+
+
+def test_adapting_the_left_right_specimen_writes_a_program_and_the_tables(left_right, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["adapt", str(SPECIMEN), "--scan", str(left_right), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert not summary["refused"] and summary["files"]["krl"]
+    assert any(p.endswith(".src") for p in summary["files"]["krl"])
+    header = (out / "joint.csv").read_text().splitlines()[0]
+    assert header == ("profile,s_mm,x_mm,y_mm,z_mm,gx,gy,gz,nx,ny,nz,width_mm,area_mm2,speed_mm_s,ok,reason")
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["format"] == "bimadapt-plan" and plan["profiles"] == 51 and plan["volume_mm3"] > 0
+    # the left-right specimen deviates beyond its construction tolerances: a verdict, not a refusal
+    assert plan["quality"]["construction_tolerances_met"] is False
+
+
+def test_a_scan_that_misses_most_of_the_joint_is_refused_unless_forced(left_right, tmp_path, capsys):
+    scan = read_scan(left_right)
+    k = 15  # the first 30 mm of a 100 mm joint
+    short = Scan(scan.poses[:k], scan.points[: scan.offsets[k]], scan.offsets[: k + 1], scan.meta)
+    p = tmp_path / "short.npz"
+    write_scan(short, p)
+    out = tmp_path / "refused"
+    assert main(["adapt", str(SPECIMEN), "--scan", str(p), "--out", str(out)]) == 1
+    text = capsys.readouterr().out
+    assert "does not cover the joint" in text
+    assert not list(out.glob("*.src")) and (out / "plan.json").is_file()
+    assert main(["adapt", str(SPECIMEN), "--scan", str(p), "--out", str(out), "--force"]) == 0
+    assert list(out.glob("*.src"))
+
+
+def test_a_broken_scan_gets_exit_2(tmp_path, capsys):
+    p = tmp_path / "bad.npz"
+    p.write_bytes(b"not a zip")
+    assert main(["adapt", str(SPECIMEN), "--scan", str(p), "--out", str(tmp_path / "o")]) == 2
+    assert "bad.npz" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
