@@ -182,10 +182,15 @@ def _tessellate(f, path, elements, mm) -> dict:
     settings.set("mesher-linear-deflection", CHORD_ERROR_MM / 1000.0)
     settings.set("mesher-angular-deflection", 0.1)
     settings.set("weld-vertices", True)
-    try:
-        settings.set("context-identifiers", ["Body"])
-    except Exception:  # pragma: no cover - older kernels
-        pass
+    # the design body: every context but user-defined views (bimadapt's AS_PERCEIVED results, say),
+    # which would otherwise replace the design shape of an element that carries both
+    def is_design_body(c):
+        if not c.is_a("IfcGeometricRepresentationSubContext"):
+            return True  # a body put straight into the model context
+        return c.ContextIdentifier in ("Body", "Facetation", None) and c.TargetView != "USERDEFINED"
+
+    design = [c.id() for c in f.by_type("IfcGeometricRepresentationContext") if is_design_body(c)]
+    settings.set("context-ids", design)
     out = {}
     it = geom.iterator(settings, f, max(1, min(2, multiprocessing.cpu_count())), include=elements)
     if it.initialize():
