@@ -32,6 +32,16 @@ def test_adapting_the_left_right_specimen_writes_a_program_and_the_tables(left_r
     assert plan["format"] == "bimadapt-plan" and plan["profiles"] == 51 and plan["volume_mm3"] > 0
     # the left-right specimen deviates beyond its construction tolerances: a verdict, not a refusal
     assert plan["quality"]["construction_tolerances_met"] is False
+    # the results in a new model of the input's format, and for Rhino
+    from bimadapt.execute.rhino import read_3dm_result
+    from bimadapt.execute.writeback import read_ifc_result
+    from bimadapt.model.ifc import validate_ifc_file
+
+    result = out / "specimen_butt_joint.result.ifc"
+    assert validate_ifc_file(result) == []
+    back, rhino = read_ifc_result(result), read_3dm_result(out / "result.3dm")
+    np.testing.assert_allclose(back.positions_mm, rhino.positions_mm, atol=1e-6)
+    np.testing.assert_allclose(back.speed_mm_s, rhino.speed_mm_s, atol=1e-9)
 
 
 def test_a_scan_that_misses_most_of_the_joint_is_refused_unless_forced(left_right, tmp_path, capsys):

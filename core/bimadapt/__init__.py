@@ -43,6 +43,10 @@ _API = {
     "read_profiles_csv": "sense.scanfile", "write_profiles_csv": "sense.scanfile",
     "read_point_cloud": "sense.scanfile", "write_point_cloud": "sense.scanfile", "SliceOptions": "sense.scanfile",
     "truth_path": "sense.scanfile", "cell_summary": ("model.cell", "summary"),
+    "write_ifc_result": "execute.writeback", "write_usd_result": "execute.writeback",
+    "read_ifc_result": "execute.writeback", "read_usd_result": "execute.writeback",
+    "write_3dm": "execute.rhino", "read_3dm_result": "execute.rhino",
+    "write_krl": "execute.krl", "write_plan_csv": "execute.export", "write_compas_frames": "execute.export",
     "run_demo": "demo", "adapt": "pipeline", "perceive": "pipeline", "plan": "pipeline", "write_text": ("atomic", "write_text"),
     # the perceived joint
     "profile_geometry": "joint.profile",

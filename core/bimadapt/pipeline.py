@@ -361,6 +361,17 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
     if not refusals or force:
         if not fp.refused:
             files["krl"] = write_krl(fp, cell, out, model=str(model_path), created=created)
+    # the results written back into a new model (never the input), matching its format, and .3dm
+    from .execute.rhino import write_3dm
+    from .execute.writeback import write_ifc_result, write_usd_result
+    from .model import model_format
+
+    stem = Path(model_path).stem
+    if model_format(model_path) == "ifc":
+        files["model"] = write_ifc_result(model_path, out / f"{stem}.result.ifc", scene, joint, pj, fp)
+    else:
+        files["model"] = write_usd_result(model_path, out / f"{stem}.result.usda", scene, joint, pj, fp)
+    files["result.3dm"] = write_3dm(scene, joint, pj, fp, out / "result.3dm")
     summary = {
         "format": "bimadapt-plan", "version": 1, "bimadapt": __version__, "created": created,
         "model": str(model_path), "joint": joint.id, "scan": str(scan_path), "work_type": joint.fill.work_type,
