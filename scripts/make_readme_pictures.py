@@ -1,6 +1,9 @@
 """Regenerate the pictures in README.md (docs/img/) from the shipped samples, with the CLI.
 
     .venv/bin/python scripts/make_readme_pictures.py
+
+The report screenshot needs Debian's chromium (apt-get install chromium); without it that picture
+is skipped.
 """
 
 import sys
@@ -24,6 +27,15 @@ if __name__ == "__main__":
     with tempfile.TemporaryDirectory() as tmp:
         run("demo", "--out", tmp)
         (img / "expected_view.png").write_bytes((Path(tmp) / "expected_view.png").read_bytes())
+        import shutil
+        import subprocess
+
+        if shutil.which("chromium"):
+            subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                            "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                            f"--user-data-dir={tmp}/chromium", "--window-size=1300,2300",
+                            f"--screenshot={img / 'report.png'}", f"file://{tmp}/report.html"],
+                           check=True, capture_output=True, timeout=120)
         scan = Path(tmp) / "left_right.npz"
         run("simulate", ROOT / "ifc_samples" / "specimen_butt_joint.ifc", "--as-built", "left-right",
             "--condition", "realistic", "--seed", "1", "-o", scan)

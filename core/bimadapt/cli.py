@@ -62,10 +62,26 @@ def _cmd_joints(args) -> int:
     return EXIT_OK
 
 
+def _progress_bar(label: str):
+    """A progress bar on stderr (only on a terminal), as a progress(i, n) callback."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(i, n):
+        k = int(30 * i / max(n, 1))
+        sys.stderr.write(f"\r{label} [{'#' * k}{'.' * (30 - k)}] {i}/{n}")
+        if i >= n:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
 def _cmd_demo(args) -> int:
     from . import run_demo
 
-    summary = run_demo(out_dir=Path(args.out), model=args.model, joint_id=args.joint)
+    summary = run_demo(out_dir=Path(args.out), model=args.model, joint_id=args.joint, as_built=args.as_built,
+                       progress=_progress_bar("modelling"))
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -154,7 +170,8 @@ def _cmd_cell(args) -> int:
 def _cmd_adapt(args) -> int:
     from . import adapt
 
-    res = adapt(args.model, args.joint, args.scan, args.out, cell_path=args.cell, force=args.force)
+    res = adapt(args.model, args.joint, args.scan, args.out, cell_path=args.cell, force=args.force,
+                progress=None if args.json else _progress_bar("modelling"))
     fp, pj = res.plan, res.perceived
     summary = {
         "joint": pj.joint_id, "profiles": pj.n_profiles, "usable": int(pj.ok.sum()),
@@ -350,6 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     d.add_argument("--model", default=None, help="model (default: the shipped specimen)")
     d.add_argument("--joint", default=None, help="joint id (default: the model's first joint)")
+    d.add_argument("--as-built", default="left-right", help="the simulated as-built (default left-right)")
     d.add_argument("--json", action="store_true", help="machine-readable summary")
     d.set_defaults(func=_cmd_demo)
     return p

@@ -1,9 +1,10 @@
-"""The README's main job on the shipped sample.
+"""The README's main job on the shipped sample, end to end.
 
-Until the perception and planning stages land, the demo loads the shipped sample model, validates
-it, decomposes its joint (the designed section, uniform along the joint or not) and, from the data
-collection plan's pose at the joint's middle, the surfaces a Gocator 2350 is expected to see; it
-writes that picture as ``expected_view.png``.
+The shipped specimen model is validated and its joint decomposed (``expected_view.png``: what a
+Gocator 2350 is expected to see from the collection plan's middle pose); a scan of a simulated
+as-built (the left-right specimen by default, "realistic" condition) is taken with its ground truth;
+then ``adapt`` perceives the joint, plans the fill and writes the KRL, the tables, the result models
+and ``report.html``.
 """
 
 from __future__ import annotations
@@ -16,10 +17,20 @@ import numpy as np
 from .errors import ModelFileError
 
 ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_MODEL = ROOT / "ifc_samples" / "specimen_with_background.ifc"
+DEFAULT_MODEL = ROOT / "ifc_samples" / "specimen_butt_joint.ifc"
 
 
-def run_demo(out_dir, model=None, joint_id=None, sensor: str = "gocator2350") -> dict:
+def _max_turn_deg(fill_plan, joint) -> float:
+    """Largest angle (deg) between the planned path tangent and the designed joint direction."""
+    g = np.asarray(fill_plan.T_world_gap)[:, :3, 2]
+    g = g[np.all(np.isfinite(g), axis=1)]
+    if not len(g):
+        return float("nan")
+    return float(np.degrees(np.arccos(np.clip(g @ joint.direction, -1.0, 1.0))).max())
+
+
+def run_demo(out_dir, model=None, joint_id=None, sensor: str = "gocator2350", as_built: str = "left-right",
+             condition: str = "realistic", seed: int = 1, progress=None) -> dict:
     """Run the demo; returns a summary dict (``lines`` holds the human-readable summary)."""
     from .decompose.section import JointDecomposition
     from .decompose.visibility import default_line_of_sight, visible_surfaces
@@ -49,6 +60,21 @@ def run_demo(out_dir, model=None, joint_id=None, sensor: str = "gocator2350") ->
     expected_view_png(png, scene, joint, section, visible, spec, T,
                       title=f"{model.name}: joint {joint.name} ({joint.id}), {joint.kind}/{joint.preparation}")
     seen = {scene.objects[k].name: round(visible.length_mm(k), 2) for k in visible.polylines}
+
+    # the scan of what is really there, then the adaptive loop
+    import json
+
+    from .atomic import write_text
+    from .pipeline import adapt
+    from .sense.scanfile import truth_path, write_scan
+    from .sense.scenario import simulate_joint
+
+    run = simulate_joint(scene, joint, as_built, spec, condition=condition, seed=seed)
+    scan_path = out_dir / f"{as_built}.npz"
+    write_scan(run.sim.scan, scan_path)
+    write_text(truth_path(scan_path), json.dumps(run.truth_json(str(model)), indent=1) + "\n")
+    res = adapt(model, joint.id, scan_path, out_dir, progress=progress)
+    fp, pj = res.plan, res.perceived
     took = time.perf_counter() - t0
     lines = [
         f"model     {model}",
@@ -60,10 +86,23 @@ def run_demo(out_dir, model=None, joint_id=None, sensor: str = "gocator2350") ->
         f"sensor    {spec.name} at {plan.standoff_mm:g} mm, {plan.n_poses} planned profiles every {plan.step_mm:g} mm",
         "seen (mm) " + ", ".join(f"{k}: {v:g}" for k, v in sorted(seen.items())),
         f"picture   {png}",
+        f"as-built  {as_built} ({condition}, seed {seed}): {run.sim.scan.n_profiles} profiles, {run.sim.scan.n_points} points"
+        f" -> {scan_path}",
+        f"perceived {int(pj.ok.sum())}/{pj.n_profiles} profiles, width {np.nanmin(pj.geometry.width_opening):.2f}-"
+        f"{np.nanmax(pj.geometry.width_opening):.2f} mm, gap centre up to {np.nanmax(pj.deviation_mm[pj.ok]):.2f} mm "
+        f"and the path up to {_max_turn_deg(fp, joint):.1f} deg off the design",
+        f"plan      {int(np.sum(fp.ok))} waypoints, {fp.length_mm:.1f} mm, {fp.volume_mm3:.0f} mm3 of filler, "
+        f"{fp.duration_s:.1f} s; construction tolerances "
+        f"{'met' if res.quality['construction_tolerances_met'] else 'not met (a quality verdict)'}",
+        "program   " + (", ".join(p.name for p in res.files.get("krl", [])) if not res.refused
+                        else "REFUSED: " + "; ".join(res.refusals)),
+        f"report    {res.files['report.html']}",
         f"took      {took:.1f} s",
     ]
     return {
         "model": str(model), "valid": verdict.passed, "joint": joint.id, "uniform_section": decomposition.uniform,
         "station_mm": s_mid, "sensor": spec.name, "planned_profiles": plan.n_poses,
         "seen_length_mm": seen, "png": str(png), "seconds": took, "lines": lines,
+        "as_built": as_built, "refused": res.refused, "refusals": list(res.refusals),
+        "report": str(res.files["report.html"]), "krl": [str(p) for p in res.files.get("krl", [])],
     }

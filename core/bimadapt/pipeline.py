@@ -372,6 +372,11 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
     else:
         files["model"] = write_usd_result(model_path, out / f"{stem}.result.usda", scene, joint, pj, fp)
     files["result.3dm"] = write_3dm(scene, joint, pj, fp, out / "result.3dm")
+    from .report import write_report
+
+    write_report(out / "report.html", model=str(model_path), joint=joint, scan=scan, perceived=pj, fill_plan=fp,
+                 refusals=refusals, quality=quality, timings=t)
+    files["report.html"] = out / "report.html"
     summary = {
         "format": "bimadapt-plan", "version": 1, "bimadapt": __version__, "created": created,
         "model": str(model_path), "joint": joint.id, "scan": str(scan_path), "work_type": joint.fill.work_type,

@@ -102,3 +102,140 @@ def expected_view_png(out_png, scene, joint, section, visible, spec, T_world_sen
     with atomic_path(out_png, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
+
+
+def _png_data_uri(fig) -> str:
+    import base64
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=100, format="png")
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _along_joint_figure(joint, perceived, fill_plan):
+    """Design against perceived along the joint (like seed Figs 4.32-4.34): Y, Z, Rot-X/Y/Z, width, area."""
+    from .frames import invert, matrix_to_euler_xyz
+
+    plt = _plt()
+    s = np.asarray(fill_plan.stations_mm)
+    T_design = np.stack([joint.frame_at(v) for v in s])
+    planned = np.all(np.isfinite(fill_plan.T_world_gap), axis=(1, 2))
+    # positions and angles in the designed joint frame at s = 0: x across, y up (fill side), z along
+    E = invert(joint.T_world_joint)
+    pos_d = np.einsum("ij,nj->ni", E, np.column_stack([T_design[:, :3, 3], np.ones(len(s))]))[:, :3]
+    pos_p = np.full_like(pos_d, np.nan)
+    ang_d = np.array([matrix_to_euler_xyz(E[:3, :3] @ T[:3, :3]) for T in T_design])
+    ang_p = np.full_like(ang_d, np.nan)
+    for i in np.flatnonzero(planned):
+        T = fill_plan.T_world_gap[i]
+        pos_p[i] = (E @ np.append(T[:3, 3], 1.0))[:3]
+        ang_p[i] = matrix_to_euler_xyz(E[:3, :3] @ T[:3, :3])
+    raw = 0.5 * (perceived.corners[:, 0] + perceived.corners[:, 2])
+    raw_j = np.einsum("ij,nj->ni", E, np.column_stack([raw, np.ones(len(raw))]))[:, :3]
+    raw_j[~perceived.ok] = np.nan
+    fig, axes = plt.subplots(4, 2, figsize=(12, 11), sharex=True)
+    rows = [
+        (axes[0, 0], "lateral (mm)", pos_d[:, 0], pos_p[:, 0], raw_j[:, 0] if len(raw_j) == len(s) else None),
+        (axes[0, 1], "height (mm)", pos_d[:, 1], pos_p[:, 1], raw_j[:, 1] if len(raw_j) == len(s) else None),
+        (axes[1, 0], "Rot-X (deg)", ang_d[:, 0], ang_p[:, 0], None),
+        (axes[1, 1], "Rot-Y (deg)", ang_d[:, 1], ang_p[:, 1], None),
+        (axes[2, 0], "Rot-Z (deg)", ang_d[:, 2], ang_p[:, 2], None),
+        (axes[2, 1], "width (mm)", np.full(len(s), joint.gap_width_mm), np.asarray(fill_plan.width_mm), None),
+        (axes[3, 0], "fill area (mm^2)", np.full(len(s), joint.gap_width_mm ** 2 * joint.fill.depth_to_width),
+         np.asarray(fill_plan.area_mm2), None),
+    ]
+    for ax, label, d, p, r in rows:
+        ax.plot(s, d, "--", color="0.4", label="design")
+        if r is not None:
+            ax.plot(s, r, ".", color="#1f77b4", ms=3, alpha=0.5, label="per profile")
+        ax.plot(s, p, "-", color="#d62728", label="adapted plan")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    ax = axes[3, 1]
+    ax.plot(s, fill_plan.speed_mm_s, "-", color="#2ca02c")
+    ax.set_ylabel("tool speed (mm/s)")
+    ax.grid(alpha=0.3)
+    for a in axes[3]:
+        a.set_xlabel("station s (mm)")
+    fig.suptitle("design against perceived along the joint (joint frame: x across, y towards the fill side)")
+    fig.tight_layout()
+    uri = _png_data_uri(fig)
+    plt.close(fig)
+    return uri
+
+
+def _sections_figure(scan, perceived, picks):
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(picks), figsize=(4 * len(picks), 4), squeeze=False)
+    for ax, i in zip(axes[0], picks):
+        pts = scan.profile(i)
+        c = perceived.corners_sensor[i]
+        d = perceived.designed_sensor[i]
+        cx, cz = 0.5 * (c[0] + c[2])
+        w = max(6.0, 3.0 * float(np.nan_to_num(perceived.geometry.width_opening[i], nan=4.0)))
+        near = (np.abs(pts[:, 0] - cx) < 2 * w) & (np.abs(pts[:, 1] - cz) < 2 * w)
+        ax.plot(pts[near, 0], pts[near, 1], ".", ms=2, color="0.5", label="scan points")
+        ax.plot(d[[1, 0, 2, 3], 0], d[[1, 0, 2, 3], 1], "--", color="0.3", lw=1, label="design")
+        ax.plot(c[[1, 0]][:, 0], c[[1, 0]][:, 1], "-o", color="#d62728", ms=3, label="perceived A")
+        ax.plot(c[[2, 3]][:, 0], c[[2, 3]][:, 1], "-o", color="#1f77b4", ms=3, label="perceived B")
+        g = perceived.geometry
+        ax.set_title(f"profile {i}, s = {perceived.stations_mm[i]:.1f} mm\nwidth {g.width_opening[i]:.2f} mm, "
+                     f"area {g.area[i]:.2f} mm^2", fontsize=9)
+        ax.set_xlim(cx - 2 * w, cx + 2 * w)
+        ax.set_ylim(cz + 2 * w, cz - w)
+        ax.set_aspect("equal")
+        ax.set_xlabel("sensor x (mm)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("sensor z (mm)")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    uri = _png_data_uri(fig)
+    plt.close(fig)
+    return uri
+
+
+def write_report(out_html, *, model: str, joint, scan, perceived, fill_plan, refusals, quality, timings: dict) -> None:
+    """One self-contained HTML file (PNG plots embedded) that a designer reads at a glance."""
+    import html
+
+    from . import __version__
+
+    ok = np.flatnonzero(perceived.ok)
+    picks = [int(ok[k]) for k in np.linspace(0, len(ok) - 1, min(4, len(ok))).round().astype(int)] if len(ok) else []
+    along = _along_joint_figure(joint, perceived, fill_plan)
+    sections = _sections_figure(scan, perceived, picks) if picks else ""
+    verdict = "REFUSED: no robot program" if refusals else "program written"
+    rows = [
+        ("model", model), ("joint", f"{joint.name} ({joint.id}), {joint.kind}/{joint.preparation}"),
+        ("designed gap", f"{joint.gap_width_mm:g} x {joint.gap_depth_mm:g} mm, {joint.length_mm:g} mm long"),
+        ("profiles", f"{perceived.n_profiles} scanned, {int(perceived.ok.sum())} usable"),
+        ("plan", f"{int(np.sum(fill_plan.ok))} waypoints, {fill_plan.length_mm:.1f} mm, {fill_plan.volume_mm3:.0f} mm3 "
+                 f"({fill_plan.mass_g:.2f} g) of {joint.fill.material}, {fill_plan.duration_s:.1f} s"),
+        ("process tolerances", "met" if not any("uncertainty" in r for r in refusals) else "NOT met: the robot must not fill"),
+        ("construction tolerances", ("met" if quality.get("construction_tolerances_met") else
+                                     f"NOT met at {quality.get('profiles_beyond_construction_tolerances')} profile(s) "
+                                     "(a quality verdict: the plan adapts to it)")),
+        ("verdict", verdict + ("".join(f"<br>- {html.escape(r)}" for r in refusals))),
+        ("timings", ", ".join(f"{k.replace('_s', '')} {v:.2f} s" for k, v in timings.items())
+         + f"; modelling {1000 * np.nanmedian(perceived.seconds):.2f} ms per profile (median)"),
+    ]
+    table = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{v if k == 'verdict' else html.escape(str(v))}</td></tr>"
+                      for k, v in rows)
+    colour = "#b00020" if refusals else "#1b7f3b"
+    doc = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>bimadapt report: {html.escape(joint.name)}</title>
+<style>body{{font-family:sans-serif;margin:2em;max-width:1250px}} th{{text-align:left;padding-right:1em;vertical-align:top}}
+td,th{{padding:3px 6px;border-bottom:1px solid #ddd}} .v{{color:{colour};font-weight:bold}} img{{max-width:100%}}</style></head>
+<body><h1>bimadapt: {html.escape(joint.name)}</h1>
+<p class="v">{html.escape(verdict)}</p>
+<table>{table}</table>
+<h2>Along the joint</h2><img alt="design against perceived along the joint" src="{along}">
+<h2>Perceived cross-sections over the raw points</h2>{'<img alt="cross-sections" src="' + sections + '">' if sections else '<p>no usable profile</p>'}
+<p style="color:#777;font-size:small">bimadapt {__version__}</p>
+</body></html>
+"""
+    from .atomic import write_text
+
+    write_text(out_html, doc)
