@@ -1345,6 +1345,19 @@ def _call(fn, params: dict, where: str):
     return params
 
 
+def read_spec(path) -> dict:
+    """The JSON object of a SPEC.json file; AsBuiltSpecError naming the file otherwise."""
+    try:
+        spec = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise AsBuiltSpecError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise AsBuiltSpecError(f"{path}: not a readable JSON spec ({exc})") from None
+    if not isinstance(spec, dict):
+        raise AsBuiltSpecError(f"{path}: the spec must be a JSON object")
+    return spec
+
+
 def asbuilt_from_spec(spec) -> AsBuilt:
     """Build an as-built from a spec: a path to SPEC.json or the dict itself.
 
@@ -1352,15 +1365,9 @@ def asbuilt_from_spec(spec) -> AsBuilt:
     "background" | "cable" | "occluder" | "believed-error", ...params}]}``; lengths mm, angles
     deg, poses as (4, 4) lists or [x, y, z, rx, ry, rz]. Errors name the file and the key.
     """
-    where = "spec"
+    where = str(spec) if isinstance(spec, (str, Path)) else "spec"
     if isinstance(spec, (str, Path)):
-        where = str(spec)
-        try:
-            spec = json.loads(Path(spec).read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise AsBuiltSpecError(f"{where}: no such file") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise AsBuiltSpecError(f"{where}: not a readable JSON spec ({exc})") from None
+        spec = read_spec(spec)
     if not isinstance(spec, dict):
         raise AsBuiltSpecError(f"{where}: the spec must be a JSON object")
     unknown = sorted(set(spec) - {"generator", "name", "params", "modifiers", "format", "version"})

@@ -87,7 +87,7 @@ def as_built_for(scene: Scene, joint: Joint, as_built, seed: int = 0) -> AB.AsBu
     if isinstance(as_built, (dict, Path)) or (isinstance(as_built, str) and as_built.lower().endswith(".json")):
         spec = as_built
         if not isinstance(spec, dict):
-            spec = _read_spec(spec)
+            spec = AB.read_spec(spec)
         fn = AB.GENERATORS.get(spec.get("generator"))
         if fn is not None and _accepts(fn, "a_id"):
             # the as-built's workpieces carry the model's ids unless the spec names them
@@ -109,20 +109,6 @@ def as_built_for(scene: Scene, joint: Joint, as_built, seed: int = 0) -> AB.AsBu
     if ab.T_world_joint is not None:
         ab = place_on_joint(ab, joint)
     return _with_design_extras(ab, scene, joint)
-
-
-def _read_spec(path) -> dict:
-    import json
-
-    try:
-        spec = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise AsBuiltSpecError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise AsBuiltSpecError(f"{path}: not a readable JSON spec ({exc})") from None
-    if not isinstance(spec, dict):
-        raise AsBuiltSpecError(f"{path}: the spec must be a JSON object")
-    return spec
 
 
 def _door_params(scene: Scene, joint: Joint) -> dict:
