@@ -65,3 +65,17 @@ def test_a_broken_scan_gets_exit_2(tmp_path, capsys):
     assert main(["adapt", str(SPECIMEN), "--scan", str(p), "--out", str(tmp_path / "o")]) == 2
     assert "bad.npz" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_speeds_beyond_the_robots_limits_refuse_the_program(left_right, tmp_path, capsys):
+    from dataclasses import replace
+
+    from bimadapt.model.cell import default_cell, write_cell
+
+    cell = default_cell()
+    slow = replace(cell, motion=replace(cell.motion, orientation_speed_limit_deg_s=5.0))
+    path = write_cell(slow, tmp_path / "slow.toml")
+    out = tmp_path / "slow"
+    assert main(["adapt", str(SPECIMEN), "--scan", str(left_right), "--cell", str(path), "--out", str(out)]) == 1
+    assert "speeds beyond the limits" in capsys.readouterr().out
+    assert not list(out.glob("*.src"))

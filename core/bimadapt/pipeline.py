@@ -289,8 +289,9 @@ def refusals_of(perceived: PerceivedJoint, fill_plan, joint: Joint, min_coverage
 
     Refused: a plan the planner refused; perception uncertainty beyond the process tolerances at a
     planned waypoint; a gap too narrow or too wide for the nozzle; a scan that leaves less than
-    ``min_coverage`` of the joint's length planned. A speed clamped to a limit is reported (it over-fills
-    locally), not refused; construction deviations never refuse: adapting to them is the point.
+    ``min_coverage`` of the joint's length planned; speeds beyond the robot's or the dispenser's
+    limits, where the clamped speed would deposit a fill volume outside the process tolerance.
+    Construction deviations never refuse: adapting to them is the point.
     """
     from .joint.perceive import UNCERTAIN
 
@@ -309,6 +310,20 @@ def refusals_of(perceived: PerceivedJoint, fill_plan, joint: Joint, min_coverage
     infeasible = sorted({r for r in fill_plan.reasons if r and ("too narrow" in r or "too wide" in r)})
     if infeasible:
         out.append("infeasible: " + "; ".join(infeasible[:3]))
+    # speeds beyond the limits: a clamped speed deposits more (or less) than planned; beyond the
+    # process tolerance on the fill volume the plan cannot be executed as intended
+    area = np.asarray(fill_plan.section_area_mm2, dtype=np.float64)
+    speed = np.asarray(fill_plan.speed_mm_s, dtype=np.float64)
+    flow = np.asarray(fill_plan.flowrate_mm3_s, dtype=np.float64)
+    good = planned & np.isfinite(area) & (area > 0) & np.isfinite(speed) & (speed > 0) & np.isfinite(flow)
+    if good.any():
+        error_pct = 100.0 * (flow[good] / (speed[good] * area[good]) - 1.0)
+        tol = joint.process.volume_pct
+        beyond = ~((error_pct >= tol.lower) & (error_pct <= tol.upper))
+        if beyond.any():
+            worst = float(error_pct[beyond][np.argmax(np.abs(error_pct[beyond]))])
+            out.append(f"infeasible: speeds beyond the limits at {int(beyond.sum())} waypoint(s): the deposit would be "
+                       f"off by up to {worst:+.0f} % (process tolerance {tol.lower:g}..{tol.upper:g} %)")
     return out
 
 

@@ -218,6 +218,7 @@ def test_turns_beyond_the_orientation_speed_limit_lower_the_move_speed():
     T = plan.T_world_tool.copy()
     T[3, :3, :3] = T[3, :3, :3] @ euler_xyz_to_matrix(0.0, 0.0, 30.0)  # 30 deg over 8 mm
     cell = default_cell()
+    cell = replace(cell, motion=replace(cell.motion, orientation_speed_limit_deg_s=45.0))
     prog = build_krl(replace(plan, T_world_tool=T), cell, name="TURN")
     part = prog.files["TURN_S1P1.src"].splitlines()
     v = float(part[part.index("LIN XW0003 C_DIS") - 1].split("=")[1]) * 1000.0
