@@ -79,3 +79,20 @@ def test_speeds_beyond_the_robots_limits_refuse_the_program(left_right, tmp_path
     assert main(["adapt", str(SPECIMEN), "--scan", str(left_right), "--cell", str(path), "--out", str(out)]) == 1
     assert "speeds beyond the limits" in capsys.readouterr().out
     assert not list(out.glob("*.src"))
+
+
+def test_the_robots_pose_estimate_is_recorded_with_the_results(left_right, tmp_path):
+    from bimadapt.execute.writeback import read_ifc_result
+    from bimadapt.frames import pose_from_xyzabc
+
+    out = tmp_path / "posed"
+    assert main(["adapt", str(SPECIMEN), "--scan", str(left_right), "--out", str(out),
+                 "--robot-pose", "1000,2000,0,90,0,0", "--robot-sigma", "20,1"]) == 0
+    back = read_ifc_result(out / "specimen_butt_joint.result.ifc")
+    np.testing.assert_allclose(back.T_site_robot, pose_from_xyzabc(1000, 2000, 0, 0, 0, 90), atol=1e-6)
+
+
+def test_a_malformed_robot_pose_gets_exit_2_before_anything_is_written(left_right, tmp_path, capsys):
+    out = tmp_path / "bad"
+    assert main(["adapt", str(SPECIMEN), "--scan", str(left_right), "--out", str(out), "--robot-pose", "1,2"]) == 2
+    assert "--robot-pose" in capsys.readouterr().err and not out.exists()

@@ -62,6 +62,18 @@ def _cmd_joints(args) -> int:
     return EXIT_OK
 
 
+def _floats(text: str, n: int, option: str) -> list[float]:
+    from . import BimAdaptError
+
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != n:
+        raise BimAdaptError(f"{option}: expected {n} comma-separated numbers, got '{text}'")
+    return vals
+
+
 def _progress_bar(label: str):
     """A progress bar on stderr (only on a terminal), as a progress(i, n) callback."""
     if not sys.stderr.isatty():
@@ -170,8 +182,17 @@ def _cmd_cell(args) -> int:
 def _cmd_adapt(args) -> int:
     from . import adapt
 
+    T = sigma = None
+    if args.robot_pose:
+        from .frames import pose_from_xyzabc
+
+        x, y, z, a, b, c = _floats(args.robot_pose, 6, "--robot-pose")
+        T = pose_from_xyzabc(x, y, z, c, b, a)  # KUKA A, B, C = about Z, Y, X
+    if args.robot_sigma:
+        sigma = _floats(args.robot_sigma, 2, "--robot-sigma")
     res = adapt(args.model, args.joint, args.scan, args.out, cell_path=args.cell, force=args.force,
-                progress=None if args.json else _progress_bar("modelling"))
+                progress=None if args.json else _progress_bar("modelling"), T_site_robot=T,
+                robot_sigma_mm=sigma[0] if sigma else None, robot_sigma_deg=sigma[1] if sigma else None)
     fp, pj = res.plan, res.perceived
     summary = {
         "joint": pj.joint_id, "profiles": pj.n_profiles, "usable": int(pj.ok.sum()),
@@ -292,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
     ad.add_argument("--cell", default=None, metavar="CELL.toml", help="robot cell (default: the dissertation's)")
     ad.add_argument("--out", required=True, metavar="DIR")
     ad.add_argument("--force", action="store_true", help="write the KRL even when the checks refuse it")
+    ad.add_argument("--robot-pose", default=None, metavar="X,Y,Z,A,B,C",
+                    help="the robot's pose estimate in the site model (mm, KUKA A/B/C deg); default: the scan's frame")
+    ad.add_argument("--robot-sigma", default=None, metavar="MM,DEG", help="its 1-sigma uncertainty")
     ad.add_argument("--json", action="store_true", help="machine-readable summary")
     ad.set_defaults(func=_cmd_adapt)
 

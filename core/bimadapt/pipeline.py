@@ -328,9 +328,16 @@ def refusals_of(perceived: PerceivedJoint, fill_plan, joint: Joint, min_coverage
 
 
 def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool = False, created: str | None = None,
-          options: PerceptionOptions = PerceptionOptions(), progress=None) -> AdaptResult:
+          options: PerceptionOptions = PerceptionOptions(), progress=None, T_site_robot=None,
+          robot_sigma_mm: float | None = None, robot_sigma_deg: float | None = None) -> AdaptResult:
     """Model, joint and scan -> perceived joint, adapted plan, and into ``out_dir``: joint.csv,
-    plan.json, plan.csv, plan_frames.json (COMPAS) and, unless refused (or ``force``), the KRL pair."""
+    plan.json, plan.csv, plan_frames.json (COMPAS), the result model (the input's format), result.3dm,
+    report.html and, unless refused (or ``force``), the KRL pair.
+
+    T_site_robot : (4, 4) the robot's pose estimate in the site model (default identity: the scan's
+    frame is the site's); it and its 1-sigma (default: the joint's expected robot uncertainty) are
+    recorded with the results written into the models.
+    """
     import datetime
     import json
     from pathlib import Path
@@ -382,11 +389,12 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
     from .model import model_format
 
     stem = Path(model_path).stem
+    robot = dict(T_site_robot=T_site_robot, robot_sigma_mm=robot_sigma_mm, robot_sigma_deg=robot_sigma_deg)
     if model_format(model_path) == "ifc":
-        files["model"] = write_ifc_result(model_path, out / f"{stem}.result.ifc", scene, joint, pj, fp)
+        files["model"] = write_ifc_result(model_path, out / f"{stem}.result.ifc", scene, joint, pj, fp, **robot)
     else:
-        files["model"] = write_usd_result(model_path, out / f"{stem}.result.usda", scene, joint, pj, fp)
-    files["result.3dm"] = write_3dm(scene, joint, pj, fp, out / "result.3dm")
+        files["model"] = write_usd_result(model_path, out / f"{stem}.result.usda", scene, joint, pj, fp, **robot)
+    files["result.3dm"] = write_3dm(scene, joint, pj, fp, out / "result.3dm", **robot)
     from .report import write_report
 
     write_report(out / "report.html", model=str(model_path), joint=joint, scan=scan, perceived=pj, fill_plan=fp,
