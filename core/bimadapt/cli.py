@@ -150,26 +150,17 @@ def _cmd_scan_import(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from . import PlanOptions, load_model, simulate_joint, truth_path, write_scan, write_text
+    from . import PlanOptions, load_model, simulate_joint
 
     scene = load_model(args.model)
-    joint = scene.joint(args.joint) if args.joint else _only_joint(scene, args.model)
+    joint = scene.joint(args.joint) if args.joint else scene.only_joint()
     run = simulate_joint(scene, joint, args.as_built, _sensor(args.sensor), condition=args.condition,
                          seed=args.seed, plan_options=PlanOptions(step_mm=args.step))
-    write_scan(run.sim.scan, args.output)
-    write_text(truth_path(args.output), json.dumps(run.truth_json(str(args.model)), indent=1) + "\n")
+    _, truth = run.save(args.output, str(args.model))
     scan = run.sim.scan
     print(f"{args.output}: {scan.n_profiles} profiles, {scan.n_points} points of joint {joint.id} "
-          f"({args.as_built}, {args.sensor}, {args.condition}, seed {args.seed}); truth in {truth_path(args.output)}")
+          f"({args.as_built}, {args.sensor}, {args.condition}, seed {args.seed}); truth in {truth}")
     return EXIT_OK
-
-
-def _only_joint(scene, path):
-    from . import UnknownJointError
-
-    if len(scene.joints) != 1:
-        raise UnknownJointError(f"{path}: holds {len(scene.joints)} joints; name one with --joint")
-    return next(iter(scene.joints.values()))
 
 
 def _cmd_cell(args) -> int:

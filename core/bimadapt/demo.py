@@ -62,17 +62,12 @@ def run_demo(out_dir, model=None, joint_id=None, sensor: str = "gocator2350", as
     seen = {scene.objects[k].name: round(visible.length_mm(k), 2) for k in visible.polylines}
 
     # the scan of what is really there, then the adaptive loop
-    import json
-
-    from .atomic import write_text
     from .pipeline import adapt
-    from .sense.scanfile import truth_path, write_scan
     from .sense.scenario import simulate_joint
 
     run = simulate_joint(scene, joint, as_built, spec, condition=condition, seed=seed)
     scan_path = out_dir / f"{as_built}.npz"
-    write_scan(run.sim.scan, scan_path)
-    write_text(truth_path(scan_path), json.dumps(run.truth_json(str(model)), indent=1) + "\n")
+    run.save(scan_path, str(model))
     res = adapt(model, joint.id, scan_path, out_dir, progress=progress)
     fp, pj = res.plan, res.perceived
     took = time.perf_counter() - t0

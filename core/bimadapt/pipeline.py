@@ -354,7 +354,7 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
     t = {}
     t0 = time.perf_counter()
     scene = load_model(model_path)
-    joint = scene.joint(joint_id) if joint_id else _only_joint(scene, model_path)
+    joint = scene.joint(joint_id) if joint_id else scene.only_joint()
     scan = read_scan(scan_path)
     cell = load_cell(cell_path) if cell_path else default_cell()
     t["load_s"] = time.perf_counter() - t0
@@ -428,11 +428,3 @@ def _finite(v):
     if isinstance(v, np.integer):
         return int(v)
     return v
-
-
-def _only_joint(scene, path):
-    from .errors import UnknownJointError
-
-    if len(scene.joints) != 1:
-        raise UnknownJointError(f"{path}: holds {len(scene.joints)} joints; name one with --joint")
-    return next(iter(scene.joints.values()))

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..frames import invert
+from ..match.types import Pose2D, point_covariance
 from ..model.scene import Joint
 from .profile import ProfileGeometry, profile_geometry
 
@@ -123,21 +124,6 @@ def designed_corners_in_scan_plane(joint: Joint, T_world_sensor) -> np.ndarray:
     return local[:, [0, 2]]
 
 
-def _corner_cov(pose, cov, p) -> np.ndarray:
-    """(2, 2) covariance of R p + t for pose (x, z, theta deg), cov (3, 3) over (mm, mm, deg)."""
-    th = np.radians(pose[2])
-    c, s = np.cos(th), np.sin(th)
-    Rp = np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]])
-    J = np.array([[1.0, 0.0, -Rp[1] * np.pi / 180.0], [0.0, 1.0, Rp[0] * np.pi / 180.0]])
-    return J @ cov @ J.T
-
-
-def _apply(pose, p) -> np.ndarray:
-    th = np.radians(pose[2])
-    c, s = np.cos(th), np.sin(th)
-    return np.array([c * p[0] - s * p[1] + pose[0], s * p[0] + c * p[1] + pose[1]])
-
-
 def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=None, inliers=None, n_points=None,
                     sensor_sigma_mm: float = 0.02, method: str = "", seconds=None,
                     checks: PerceptionChecks = PerceptionChecks(), pose_sigma_mm: float = 0.0,
@@ -168,8 +154,9 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
     ccov = np.empty((P, 4, 2, 2))
     for i in range(P):
         for k, w in ((0, 0), (1, 0), (2, 1), (3, 1)):
-            cs[i, k] = _apply(fits[i, w], designed[i, k])
-            ccov[i, k] = _corner_cov(fits[i, w], cov[i, w], designed[i, k])
+            pose = Pose2D(*fits[i, w])
+            cs[i, k] = pose.apply(designed[i, k])[0]
+            ccov[i, k] = point_covariance(pose, cov[i, w], designed[i, k])
     local = np.zeros((P, 4, 4))
     local[..., 0], local[..., 2], local[..., 3] = cs[..., 0], cs[..., 1], 1.0
     world = np.einsum("pij,pkj->pki", poses, local)[..., :3]

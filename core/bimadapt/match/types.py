@@ -157,10 +157,16 @@ class FitResult:
 
     def point_covariance(self, p) -> np.ndarray:
         """(2, 2) covariance (mm^2) of the image R p + t of model point ``p`` (2,) mm."""
-        p = np.asarray(p, dtype=np.float64)
-        Rp = self.pose.R @ p
-        J = np.array([[1.0, 0.0, -Rp[1] * math.pi / 180.0], [0.0, 1.0, Rp[0] * math.pi / 180.0]])
-        return J @ self.covariance @ J.T
+        return point_covariance(self.pose, self.covariance, p)
+
+
+def point_covariance(pose: Pose2D, covariance, p) -> np.ndarray:
+    """(2, 2) covariance (mm^2) of R p + t, the image of model point ``p`` (2,) mm under ``pose``
+    whose (3, 3) covariance is over (x mm, z mm, theta deg): first-order propagation."""
+    p = np.asarray(p, dtype=np.float64)
+    Rp = pose.R @ p
+    J = np.array([[1.0, 0.0, -Rp[1] * math.pi / 180.0], [0.0, 1.0, Rp[0] * math.pi / 180.0]])
+    return J @ np.asarray(covariance, dtype=np.float64) @ J.T
 
 
 def no_fit(method: str, n_points: int, message: str, initial: Pose2D = IDENTITY, evaluations: int = 0) -> FitResult:

@@ -233,6 +233,12 @@ class Scene:
             known = ", ".join(sorted(self.joints)) or "none"
             raise UnknownJointError(f"{self.source}: unknown joint '{joint_id}' (joints: {known})") from None
 
+    def only_joint(self) -> Joint:
+        """The model's one joint; UnknownJointError when it holds none or several (name one then)."""
+        if len(self.joints) != 1:
+            raise UnknownJointError(f"{self.source}: holds {len(self.joints)} joints; name one with --joint")
+        return next(iter(self.joints.values()))
+
     def workpieces(self, joint: Joint) -> tuple[Workpiece, Workpiece]:
         """Workpieces A and B of ``joint``."""
         return self.objects[joint.workpiece_a], self.objects[joint.workpiece_b]

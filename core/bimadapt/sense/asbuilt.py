@@ -1274,11 +1274,23 @@ def with_believed_error(ab: AsBuilt, T_believed_true=None, seed: int = 0, positi
     planes and the sensor pose) stays where the robot believes it is.
     """
     T = random_rigid_error(seed, position_mm, orientation_deg) if T_believed_true is None else _pose_param(T_believed_true, "T_believed_true")
+    mod = {"type": "believed-error", "T_believed_true": _round_list(T)}
+    return replace(moved(ab, T, design=False), modifiers=ab.modifiers + (mod,))
+
+
+def moved(ab: AsBuilt, T, design: bool = True) -> AsBuilt:
+    """``ab`` moved rigidly by ``T`` (4, 4): meshes, object poses and truth; with ``design`` also the
+    designed joint frame and the sensor pose (the whole scene moves), without it they stay put (the
+    robot's belief of where things are)."""
+    T = np.asarray(T, dtype=np.float64)
     meshes = {k: (transform_points(T, v), f) for k, (v, f) in ab.meshes.items()}
     poses = {k: T @ P for k, P in ab.object_poses.items()}
     curves = None if ab._curves is None else _MovedCorners(ab._curves, T)
-    mod = {"type": "believed-error", "T_believed_true": _round_list(T)}
-    return replace(ab, meshes=meshes, object_poses=poses, _curves=curves, modifiers=ab.modifiers + (mod,))
+    out = replace(ab, meshes=meshes, object_poses=poses, _curves=curves)
+    if design:
+        out = replace(out, T_world_joint=None if ab.T_world_joint is None else T @ ab.T_world_joint,
+                      T_world_sensor=None if ab.T_world_sensor is None else T @ ab.T_world_sensor)
+    return out
 
 
 # ----------------------------------------------------------------------------------------------

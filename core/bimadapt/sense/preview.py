@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .scanfile import Scan, _atomic_write, _check_out_dir
+from ..atomic import write_with
+from .scanfile import Scan, _check_out_dir
 
 
 @dataclass(frozen=True)
@@ -96,5 +97,5 @@ def show_scan(scan: Scan, out_png, profile: int | None = None, options: PreviewO
     ax2.set_title(f"profile {i}: {len(prof)} points (sensor plane)")
     ax2.grid(True, lw=0.3)
     fig.tight_layout()
-    _atomic_write(out, lambda f: fig.savefig(f, format="png"))
+    write_with(out, lambda f: fig.savefig(f, format="png"))
     return out

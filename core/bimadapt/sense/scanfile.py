@@ -279,17 +279,6 @@ class Scan:
 # atomic output
 
 
-def _atomic_write(path: Path, write) -> None:
-    """Call ``write(file_object)`` on a temporary file beside ``path``, then rename it over ``path``."""
-    write_with(path, write)
-
-
-def _atomic_write_named(path: Path, write_to_name) -> None:
-    """Like _atomic_write for writers that need a file name with ``path``'s suffix (open3d)."""
-    with atomic_path(path) as tmp:
-        write_to_name(str(tmp))
-
-
 def _check_out_dir(path: Path) -> Path:
     path = Path(path)
     if not path.parent.is_dir():
@@ -316,7 +305,7 @@ def write_scan(scan: Scan, path) -> Path:
     for name in _OPTIONAL:
         if getattr(scan, name) is not None:
             arrays[name] = getattr(scan, name)
-    _atomic_write(path, lambda f: np.savez(f, **arrays))
+    write_with(path, lambda f: np.savez(f, **arrays))
     return path
 
 
@@ -424,7 +413,7 @@ def write_truth(truth: dict, scan_path) -> Path:
         text = json.dumps(_jsonable(truth), indent=1, sort_keys=True, allow_nan=False)
     except (TypeError, ValueError) as e:
         raise ValueError(f"truth: not JSON-serialisable ({e})") from None
-    _atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+    write_with(path, lambda f: f.write(text.encode("utf-8")))
     return path
 
 
@@ -488,8 +477,8 @@ def write_profiles_csv(scan: Scan, path) -> tuple[Path, Path]:
     def save(t, h, fm):
         return lambda f: np.savetxt(f, t, fmt=fm, delimiter=",", header=h, comments="")
 
-    _atomic_write(path, save(table, header, fmt))
-    _atomic_write(ppath, save(ptable, pheader, pfmt))
+    write_with(path, save(table, header, fmt))
+    write_with(ppath, save(ptable, pheader, pfmt))
     return path, ppath
 
 
@@ -719,5 +708,6 @@ def write_point_cloud(scan: Scan, path) -> Path:
 
             raise OutputError(f"{path}: open3d could not write the point cloud")
 
-    _atomic_write_named(path, write)
+    with atomic_path(path) as tmp:
+        write(str(tmp))
     return path

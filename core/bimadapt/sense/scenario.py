@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import AsBuiltSpecError, BimAdaptError
-from ..frames import invert, transform_points
+from ..frames import invert
 from ..model.scene import Joint, Scene
 from . import asbuilt as AB
 from .plan import CollectionPlan, PlanOptions, collection_plan
@@ -42,6 +42,17 @@ class ScenarioRun:
     plan: CollectionPlan
     sim: SimulatedScan
     truth: AB.JointTruth
+
+    def save(self, scan_path, model: str = ""):
+        """Write the scan (SCAN.npz) and its ground truth (SCAN.truth.json); returns both paths."""
+        import json
+
+        from ..atomic import write_text
+        from .scanfile import truth_path, write_scan
+
+        write_scan(self.sim.scan, scan_path)
+        truth = write_text(truth_path(scan_path), json.dumps(self.truth_json(model), indent=1) + "\n")
+        return Path(scan_path), truth
 
     def truth_json(self, model: str = "") -> dict:
         """NAME.truth.json: the as-built, the truth at the plan's stations and the simulation."""
@@ -67,12 +78,7 @@ def place_on_joint(ab: AB.AsBuilt, joint: Joint) -> AB.AsBuilt:
     T = joint.T_world_joint @ invert(ab.T_world_joint)
     if np.allclose(T, np.eye(4), atol=1e-12):
         return ab
-    meshes = {k: (transform_points(T, v), f) for k, (v, f) in ab.meshes.items()}
-    poses = {k: T @ P for k, P in ab.object_poses.items()}
-    curves = None if ab._curves is None else AB._MovedCorners(ab._curves, T)
-    sensor = None if ab.T_world_sensor is None else T @ ab.T_world_sensor
-    return replace(ab, meshes=meshes, object_poses=poses, _curves=curves, T_world_joint=T @ ab.T_world_joint,
-                   T_world_sensor=sensor)
+    return AB.moved(ab, T, design=True)
 
 
 def _accepts(fn, name: str) -> bool:
