@@ -11,6 +11,7 @@ import numpy as np
 
 from bimadapt.frames import euler_xyz_to_matrix, frame_from_axes, invert, make_pose
 from bimadapt.plan.planner import FillPlan
+from helpers_pipeline import left_right
 
 ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).resolve().parent / "golden"
@@ -53,16 +54,10 @@ def synthetic_plan(n=12, step=8.0, segments=((0, 5), (6, 12)), not_ok=(8,), spee
 @functools.lru_cache(maxsize=1)
 def specimen_plan():
     """The FillPlan of the shipped specimen over the left-right as-built (seed 4.4), default cell."""
-    from bimadapt.model import load_model
     from bimadapt.model.cell import default_cell
-    from bimadapt.pipeline import perceive, plan
-    from bimadapt.sense.plan import PlanOptions
-    from bimadapt.sense.scenario import simulate_joint
 
-    scene = load_model(ROOT / "ifc_samples" / "specimen_butt_joint.ifc")
-    joint = next(iter(scene.joints.values()))
-    run = simulate_joint(scene, joint, "left-right", "gocator2350", seed=0, plan_options=PlanOptions(step_mm=10))
-    return plan(perceive(scene, joint, run.sim.scan), joint, cell=default_cell())
+    return left_right(str(ROOT / "ifc_samples" / "specimen_butt_joint.ifc"), condition="ideal", seed=0,
+                      cell=default_cell())[3]
 
 
 # --- a small KRL reader, independent of the writer -------------------------------------------

@@ -1,6 +1,5 @@
 """The .3dm result (rhino3dm): layers, toolpath polyline and triads, user strings, reading back."""
 
-from functools import lru_cache
 
 import numpy as np
 import pytest
@@ -9,25 +8,15 @@ from bimadapt.errors import ModelFileError
 from bimadapt.execute import rhino as R
 from bimadapt.execute.writeback import toolpath_of
 from bimadapt.frames import pose_from_xyzabc
+from helpers_pipeline import left_right
 
 SPECIMEN = "ifc_samples/specimen_butt_joint.ifc"
 T_SITE_ROBOT = pose_from_xyzabc(-800.0, 2500.0, 15.0, -0.3, 0.6, -120.0)
 
 
-@lru_cache(maxsize=None)
 def specimen():
     """(scene, joint, perceived, plan) of the left-right as-built scanned every 10 mm."""
-    from bimadapt.model import load_model
-    from bimadapt.pipeline import perceive, plan
-    from bimadapt.sense.plan import PlanOptions
-    from bimadapt.sense.scenario import simulate_joint
-
-    scene = load_model(SPECIMEN)
-    joint = next(iter(scene.joints.values()))
-    run = simulate_joint(scene, joint, "left-right", "gocator2350", condition="realistic", seed=5,
-                         plan_options=PlanOptions(step_mm=10))
-    pj = perceive(scene, joint, run.sim.scan)
-    return scene, joint, pj, plan(pj, joint)
+    return left_right(SPECIMEN, condition="realistic", seed=5)
 
 
 @pytest.fixture

@@ -3,7 +3,6 @@
 import filecmp
 import hashlib
 from dataclasses import replace
-from functools import lru_cache
 
 import numpy as np
 import pytest
@@ -15,24 +14,15 @@ from bimadapt.model import load_model
 from bimadapt.model.ifc import ids_report, open_ifc, validate_ifc_file
 from bimadapt.model.usd import validate_usd_file
 from bimadapt.model.validate import ids_file
+from helpers_pipeline import left_right
 
 SPECIMEN = "ifc_samples/specimen_butt_joint.ifc"
 T_SITE_ROBOT = pose_from_xyzabc(1200.0, -350.0, 40.0, 0.4, -0.8, 25.0)
 
 
-@lru_cache(maxsize=None)
 def specimen(model=SPECIMEN):
     """(scene, joint, perceived, plan) of the left-right as-built scanned every 10 mm."""
-    from bimadapt.pipeline import perceive, plan
-    from bimadapt.sense.plan import PlanOptions
-    from bimadapt.sense.scenario import simulate_joint
-
-    scene = load_model(model)
-    joint = next(iter(scene.joints.values()))
-    run = simulate_joint(scene, joint, "left-right", "gocator2350", condition="realistic", seed=3,
-                         plan_options=PlanOptions(step_mm=10))
-    pj = perceive(scene, joint, run.sim.scan)
-    return scene, joint, pj, plan(pj, joint)
+    return left_right(model, condition="realistic", seed=3)
 
 
 @pytest.fixture
