@@ -21,6 +21,7 @@ demo: $(STAMP)
 	$(BIN)/bimadapt demo --out out/demo
 
 test: $(STAMP)
+	@bash scripts/setup_blender.sh
 	$(BIN)/python -m pytest -q tests
 
 samples: $(STAMP)

@@ -266,6 +266,12 @@ def _sensor(name):
         raise BimAdaptError(str(exc)) from None
 
 
+def _cmd_host(args) -> int:
+    from .hostapi import main as host_main
+
+    return host_main([args.request] + ([args.response] if args.response else []))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="bimadapt", description="BIM-driven adaptive joint work for construction robots.")
     p.add_argument("--version", action="version", version=f"bimadapt {__version__}")
@@ -377,6 +383,12 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--fov", action="store_true", help="keep only points inside the sensor's field of view")
     im.add_argument("-o", "--output", required=True, metavar="SCAN.npz")
     im.set_defaults(func=_cmd_scan_import)
+
+    h = sub.add_parser("host", help="answer one host-protocol request (the CAD plugins' client; docs/host-protocol.md)")
+    h.add_argument("request", metavar="REQUEST.json", help="the request, or - for stdin")
+    h.add_argument("response", nargs="?", default=None, metavar="RESPONSE.json",
+                   help="where to write the response (default or -: stdout)")
+    h.set_defaults(func=_cmd_host)
 
     d = sub.add_parser("demo", help="the main job on the shipped sample")
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")

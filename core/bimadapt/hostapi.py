@@ -1,0 +1,525 @@
+"""The host protocol, core side: what a CAD host (Rhino, Grasshopper, Blender) asks of the core.
+
+A host cannot import bimadapt: the core needs Python 3.11 and binary wheels (open3d,
+ifcopenshell), Rhino 8's Python is 3.9 and Blender's has none of them. So the host's stdlib
+client (plugin/client/bimadapt_client.py) writes a request as JSON, runs
+``PY -m bimadapt.hostapi REQUEST.json RESPONSE.json`` and reads the response. This module answers
+it; it is a translator over the public API (bimadapt/__init__.py) and the writeback helpers and
+holds no algorithm. The contract is docs/host-protocol.md.
+
+Every op is also a host-free function returning a JSON-ready dict (mm, in the scan's frame, which
+is the site frame when the robot's pose estimate is identity):
+
+- ``joints(model)``: the model's joints;
+- ``preview(model, joint, station_mm)``: geometry with layers Design (body meshes), Sections (the
+  designed joint section at the station, seed eqs 4.29-4.36) and Visible (what the profiler is
+  expected to see from the collection plan's pose nearest the station, seed 4.3.3);
+- ``simulate(model, joint, out, ...)``: a simulated scan with its ground truth;
+- ``adapt(model, joint, scan, out_dir, ...)``: ``bimadapt.adapt`` and the result geometry
+  (Design, AsPerceived, Toolpath; the tool frames of eq 4.39), also written to OUT_DIR/geometry.json;
+- ``export_krl(out_dir, target_dir, name)``: the KRL program of an adapt output, copied (or, under
+  another name, written afresh from the same inputs).
+
+``run(request)`` dispatches one request dict and never raises: user errors (BimAdaptError, a bad
+argument) become ``{"ok": false, "error": ..., "exit_code": 2}``, anything else exit code 3.
+
+Example::
+
+    from bimadapt import hostapi
+    r = hostapi.run({"protocol": "bimadapt-host", "version": 1, "op": "joints",
+                     "model": "ifc_samples/specimen_butt_joint.ifc"})
+    r["joints"][0]["id"]
+
+    # from a shell
+    # python -m bimadapt.hostapi request.json response.json
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import EXIT_BAD_INPUT, BimAdaptError
+from .tolerance import TOL
+
+PROTOCOL = "bimadapt-host"
+VERSION = 1
+GEOMETRY_FORMAT = "bimadapt-geometry"
+GEOMETRY_VERSION = 1
+GEOMETRY_FILE = "geometry.json"
+EXIT_INTERNAL = 3
+DEFAULT_SENSOR = "gocator2350"
+DEFAULT_AS_BUILT = "left-right"
+DEFAULT_CONDITION = "realistic"
+
+
+class HostRequestError(BimAdaptError):
+    """A request that breaks the host protocol: wrong protocol/version, unknown op, a missing or
+    ill-typed argument. The message names the argument."""
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON-ready values
+# ---------------------------------------------------------------------------------------------
+
+def _plain(v):
+    """JSON-ready: numpy to Python, NaN/inf to None, paths to str."""
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _plain(v.tolist())
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, Path):
+        return str(v)
+    return v
+
+
+def _text(v) -> str:
+    """A value as a string: floats exactly (repr), lists comma-separated."""
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return ",".join(_text(x) for x in v)
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return str(v)
+
+
+def _points(p) -> list:
+    """(n, 3) float mm -> [[x, y, z], ...]."""
+    return np.asarray(p, dtype=np.float64).reshape(-1, 3).tolist()
+
+
+def mesh_item(name: str, item_id: str, vertices, faces, strings: dict) -> dict:
+    """A geometry ITEM of kind mesh. vertices : (V, 3) float, mm; faces : (F, 3) int."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices: expected (V, 3), got shape {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError(f"faces: expected (F, 3), got shape {f.shape}")
+    return {"kind": "mesh", "name": name, "id": item_id, "vertices": v.tolist(), "faces": f.tolist(),
+            "strings": {k: _text(x) for k, x in strings.items()}}
+
+
+def polyline_item(name: str, points, strings: dict) -> dict:
+    """A geometry ITEM of kind polyline. points : (n, 3) float, mm."""
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points: expected (n, 3), got shape {p.shape}")
+    return {"kind": "polyline", "name": name, "points": p.tolist(), "strings": {k: _text(x) for k, x in strings.items()}}
+
+
+def frames_item(T_world_tool, stations_mm, speeds_mm_s, ok, index, strings: dict, name: str = "tool frames") -> dict:
+    """A geometry ITEM of kind frames: one frame per waypoint.
+
+    T_world_tool : (n, 4, 4) float, mm; stations_mm, speeds_mm_s : (n,) (NaN speed -> null);
+    ok : (n,) bool; index : (n,) int waypoint (profile) index into the plan.
+    """
+    T = np.asarray(T_world_tool, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ValueError(f"T_world_tool: expected (n, 4, 4), got shape {T.shape}")
+    n = len(T)
+    for nm, a in (("stations_mm", stations_mm), ("speeds_mm_s", speeds_mm_s), ("ok", ok), ("index", index)):
+        if np.shape(a) != (n,):
+            raise ValueError(f"{nm}: expected ({n},), got shape {np.shape(a)}")
+    frames = []
+    for j in range(n):
+        sp = float(speeds_mm_s[j])
+        frames.append({"origin": T[j, :3, 3].tolist(), "xaxis": T[j, :3, 0].tolist(), "yaxis": T[j, :3, 1].tolist(),
+                       "zaxis": T[j, :3, 2].tolist(), "s_mm": float(stations_mm[j]),
+                       "speed_mm_s": sp if math.isfinite(sp) else None, "ok": bool(ok[j]), "index": int(index[j])})
+    return {"kind": "frames", "name": name, "frames": frames, "strings": {k: _text(x) for k, x in strings.items()}}
+
+
+def _geometry(model, joint, layers: dict, **extra) -> dict:
+    return {"format": GEOMETRY_FORMAT, "version": GEOMETRY_VERSION, "units": "mm", "model": str(model),
+            "joint": joint.id, "joint_name": joint.name, "layers": layers, **extra}
+
+
+def _role(joint, oid: str) -> str:
+    return "A" if oid == joint.workpiece_a else "B" if oid == joint.workpiece_b else "background"
+
+
+def design_layer(scene, joint) -> list:
+    """The Design layer: every object of ``scene`` as a mesh (world, mm), workpieces A, B first."""
+    order = [joint.workpiece_a, joint.workpiece_b] + [o.id for o in scene.others(joint)]
+    return [mesh_item(scene.objects[k].name, k, scene.objects[k].vertices, scene.objects[k].faces,
+                      {"Id": k, "Type": scene.objects[k].type, "Role": _role(joint, k), "JointId": joint.id})
+            for k in order if k in scene.objects]
+
+
+# ---------------------------------------------------------------------------------------------
+# the ops
+# ---------------------------------------------------------------------------------------------
+
+def _scene_joint(model, joint_id):
+    from . import load_model
+
+    scene = load_model(model)
+    joint = scene.joint(joint_id) if joint_id else scene.only_joint()
+    return scene, joint
+
+
+def joints(model) -> dict:
+    """{"model", "joints": [{"id", "name", "kind", "preparation", "work_type", "length_mm",
+    "gap_width_mm", "gap_depth_mm", "workpieces": [{"id", "name", "type", "role"}]}]}, sorted by name."""
+    from . import load_model
+
+    scene = load_model(model)
+    rows = []
+    for jid, j in sorted(scene.joints.items(), key=lambda kv: (kv[1].name, kv[0])):
+        wps = []
+        for role, wid in (("A", j.workpiece_a), ("B", j.workpiece_b)):
+            o = scene.objects.get(wid)
+            wps.append({"id": wid, "name": o.name if o else "", "type": o.type if o else "", "role": role})
+        rows.append({"id": jid, "name": j.name, "kind": j.kind, "preparation": j.preparation,
+                     "work_type": j.fill.work_type, "length_mm": float(j.length_mm),
+                     "gap_width_mm": float(j.gap_width_mm), "gap_depth_mm": float(j.gap_depth_mm), "workpieces": wps})
+    return {"model": str(model), "joints": rows}
+
+
+def _sensor(name):
+    from . import profiler_preset
+
+    try:
+        return profiler_preset(name)
+    except ValueError as exc:
+        raise HostRequestError(f"sensor: {exc}") from None
+
+
+def preview(model, joint=None, station_mm=None, sensor: str = DEFAULT_SENSOR) -> dict:
+    """Geometry of what the robot expects at one station of ``joint`` (default the model's only joint).
+
+    station_mm : float, mm along the joint (default its middle), within [0, length].
+    Layers: Design (meshes), Sections (the designed joint section at the station: one polyline per
+    section outline, closed ones repeat their first point, world mm), Visible (the expected visible
+    surfaces from the collection plan's sensor pose nearest the station, world mm).
+    """
+    from . import collection_plan, joint_section, visible_surfaces
+    from .decompose.visibility import default_line_of_sight
+    from .frames import transform_points
+
+    scene, j = _scene_joint(model, joint)
+    s = 0.5 * j.length_mm if station_mm is None else float(station_mm)
+    if not (math.isfinite(s) and -TOL.length_mm <= s <= j.length_mm + TOL.length_mm):
+        raise HostRequestError(f"station_mm: {station_mm} is outside joint {j.id}'s 0..{j.length_mm:g} mm")
+    spec = _sensor(sensor)
+    sec = joint_section(scene.objects, j, s)
+    sections = []
+    for oid in sorted(sec.polylines):
+        for n, (p, closed) in enumerate(zip(sec.polylines[oid], sec.closed[oid])):
+            sections.append(polyline_item(f"{scene.objects[oid].name} section", sec.to_world(p),
+                                          {"Id": oid, "Role": _role(j, oid), "JointId": j.id, "Station": s,
+                                           "Closed": bool(closed), "Piece": n}))
+    plan = collection_plan(j, spec)
+    i = int(np.argmin(np.abs(plan.stations_mm - s)))
+    T = plan.poses[i]
+    vis = visible_surfaces(scene, T, spec, default_line_of_sight(spec))
+    visible = []
+    for oid in sorted(vis.polylines):
+        for n, p in enumerate(vis.polylines[oid]):
+            local = np.column_stack([p[:, 0], np.zeros(len(p)), p[:, 1]])
+            visible.append(polyline_item(f"{scene.objects[oid].name} visible", transform_points(T, local),
+                                         {"Id": oid, "Role": _role(j, oid), "JointId": j.id, "Sensor": spec.name,
+                                          "Station": float(plan.stations_mm[i]), "Piece": n}))
+    return _plain(_geometry(model, j, {"Design": design_layer(scene, j), "Sections": sections, "Visible": visible},
+                            station_mm=s, sensor={"name": spec.name, "station_mm": float(plan.stations_mm[i]),
+                                                  "T_world_sensor": T.tolist()}))
+
+
+def simulate(model, joint=None, out=None, sensor: str = DEFAULT_SENSOR, as_built: str = DEFAULT_AS_BUILT, seed: int = 0,
+             condition: str = DEFAULT_CONDITION, step_mm=None) -> dict:
+    """Simulate a scan of ``joint`` over an as-built and write OUT (.npz) and its truth (.truth.json).
+
+    step_mm : profile spacing, mm (default the joint's metadata). Returns {"scan", "truth", "profiles",
+    "points"}.
+    """
+    from . import PlanOptions, simulate_joint
+
+    if out is None:
+        raise ValueError("out: the scan path (.npz) to write is required")
+    scene, j = _scene_joint(model, joint)
+    if step_mm is not None and not (math.isfinite(float(step_mm)) and float(step_mm) > 0):
+        raise HostRequestError(f"step_mm: expected a positive number, got {step_mm}")
+    run = simulate_joint(scene, j, as_built, _sensor(sensor), condition=condition, seed=int(seed),
+                         plan_options=PlanOptions(step_mm=None if step_mm is None else float(step_mm)))
+    scan_path, truth = run.save(Path(out), str(model))
+    return {"scan": str(Path(scan_path).resolve()), "truth": str(Path(truth).resolve()),
+            "profiles": int(run.sim.scan.n_profiles), "points": int(run.sim.scan.n_points), "joint": j.id}
+
+
+def result_geometry(scene, joint, perceived, plan, model, refusals=(), files=None, inputs=None) -> dict:
+    """The geometry dict of an adapt result (robot frame = site frame, mm).
+
+    Design: the body meshes; AsPerceived: per workpiece the pieces of writeback.perceived_meshes;
+    Toolpath: one polyline "toolpath" per planned segment through the tool-frame origins and one
+    frames item with every toolpath waypoint's tool frame (eq 4.39).
+    """
+    from .execute.writeback import perceived_meshes, result_figures, toolpath_of
+
+    figs = _plain(result_figures(joint, perceived, plan))
+    refused = bool(refusals)
+    verdict = "REFUSED" if refused else figs.get("PlanStatus", "")
+    perceived_items = []
+    for wid, pieces in perceived_meshes(scene, joint, perceived).items():
+        for n, (v, tri) in enumerate(pieces):
+            perceived_items.append(mesh_item(f"{scene.objects[wid].name} (as perceived)", f"{wid}:{n}", v, tri,
+                                             {"Id": wid, "Role": _role(joint, wid), "JointId": joint.id, "Piece": n}))
+    tp = toolpath_of(plan)
+    result_strings = {f"Result:{k}": v for k, v in figs.items()}
+    toolpath = []
+    for k in np.unique(tp.segment):
+        sel = tp.segment == k
+        toolpath.append(polyline_item("toolpath", tp.positions_mm[sel],
+                                      {"JointId": joint.id, "Segment": int(k), "Verdict": verdict,
+                                       "Refused": refused, "WaypointIndex": tp.index[sel].tolist(),
+                                       "Station": tp.stations_mm[sel].tolist(), "Speed": tp.speed_mm_s[sel].tolist(),
+                                       **result_strings}))
+    ok = np.asarray(plan.ok, dtype=bool)[tp.index]
+    toolpath.append(frames_item(tp.T_world_tool, tp.stations_mm, tp.speed_mm_s, ok, tp.index,
+                                {"JointId": joint.id, "Waypoints": tp.n}))
+    layers = {"Design": design_layer(scene, joint), "AsPerceived": perceived_items, "Toolpath": toolpath}
+    return _plain(_geometry(model, joint, layers, verdict={"refused": refused, "refusals": list(refusals)},
+                            figures=figs, files=files or {}, inputs=inputs or {}))
+
+
+def _abs(p) -> str | None:
+    return None if p is None else str(Path(p).resolve())
+
+
+def adapt(model, joint=None, scan=None, out_dir=None, cell=None, force: bool = False) -> dict:
+    """``bimadapt.adapt`` into ``out_dir``, then the result geometry written to OUT_DIR/geometry.json.
+
+    Returns the geometry dict (see result_geometry) with "verdict", "figures", "files" (report,
+    krl_src, krl_dat (null when refused), krl (every KRL file), model, 3dm, plan_json, joint_csv,
+    geometry) and "inputs" (what export_krl needs to write the program again).
+    """
+    from . import adapt as run_adapt
+    from . import load_model, write_text
+
+    for nm, v in (("scan", scan), ("out_dir", out_dir)):
+        if v is None:
+            raise ValueError(f"{nm}: required")
+    scene = load_model(model)
+    j = scene.joint(joint) if joint else scene.only_joint()
+    res = run_adapt(model, j.id, scan, out_dir, cell_path=cell, force=bool(force))
+    krl = [str(Path(p).resolve()) for p in res.files.get("krl", [])]
+    out = Path(out_dir)
+    files = {"report": _abs(res.files["report.html"]),
+             "krl_src": next((p for p in krl if p.lower().endswith(".src")), None),
+             "krl_dat": next((p for p in krl if p.lower().endswith(".dat")), None), "krl": krl,
+             "model": _abs(res.files["model"]), "3dm": _abs(res.files["result.3dm"]),
+             "plan_json": _abs(res.files["plan.json"]), "joint_csv": _abs(res.files["joint.csv"]),
+             "geometry": _abs(out / GEOMETRY_FILE)}
+    inputs = {"model": _abs(model), "joint": j.id, "scan": _abs(scan), "cell": _abs(cell), "force": bool(force)}
+    geo = result_geometry(scene, j, res.perceived, res.plan, model, res.refusals, files, inputs)
+    write_text(out / GEOMETRY_FILE, json.dumps(geo, allow_nan=False) + "\n")
+    return geo
+
+
+def _read_json(path: Path, what: str) -> dict:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise HostRequestError(f"{path}: no {what} (is out_dir an adapt output folder?)") from None
+    except (OSError, ValueError) as exc:
+        raise HostRequestError(f"{path}: not a readable {what}: {exc}") from None
+
+
+def export_krl(out_dir, target_dir, name=None) -> dict:
+    """The KRL program of an adapt output ``out_dir`` into ``target_dir``.
+
+    name : the program name; None (or the name adapt gave it) copies the written files; another name
+    writes the program afresh from the same inputs (model, scan, cell: perceived and planned again,
+    with the plan's creation time). Returns {"src", "dat", "files": [every .src/.dat written]}.
+    A refused plan has no program unless adapt ran with force: HostRequestError.
+    """
+    from . import default_cell, load_cell, load_model, read_scan, write_krl
+    from .pipeline import perceive, plan
+    from .atomic import write_bytes
+
+    out = Path(out_dir)
+    geo = _read_json(out / GEOMETRY_FILE, GEOMETRY_FILE)
+    files = geo.get("files") or {}
+    krl = [Path(p) for p in files.get("krl") or []]
+    if not krl:
+        why = "; ".join((geo.get("verdict") or {}).get("refusals") or []) or "no program was written"
+        raise HostRequestError(f"{out}: no KRL program: the plan was refused ({why}); run adapt with force to write one")
+    target = Path(target_dir)
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise HostRequestError(f"target_dir: cannot create {target}: {exc}") from None
+    main_name = krl[0].stem
+    if name is None or name == main_name:
+        written = []
+        for p in krl:
+            if not p.is_file():
+                raise HostRequestError(f"{p}: KRL file listed in {out / GEOMETRY_FILE} is missing")
+            dst = target / p.name
+            if dst.resolve() != p.resolve():
+                write_bytes(dst, p.read_bytes())
+            written.append(dst)
+    else:
+        inp = geo.get("inputs") or {}
+        meta = _read_json(out / "plan.json", "plan.json")
+        scene = load_model(inp["model"])
+        j = scene.joint(inp["joint"])
+        cell = load_cell(inp["cell"]) if inp.get("cell") else default_cell()
+        fp = plan(perceive(scene, j, read_scan(inp["scan"])), j, cell=cell)
+        try:
+            written = write_krl(fp, cell, target, name=name, model=str(meta.get("model", inp["model"])),
+                                created=str(meta.get("created", "")))
+        except ValueError as exc:
+            raise HostRequestError(str(exc)) from None
+    written = [str(Path(p).resolve()) for p in written]
+    return {"src": next(p for p in written if p.lower().endswith(".src")),
+            "dat": next(p for p in written if p.lower().endswith(".dat")), "files": written}
+
+
+# ---------------------------------------------------------------------------------------------
+# the request dispatcher
+# ---------------------------------------------------------------------------------------------
+
+def _str(v) -> bool:
+    return isinstance(v, str) and v != ""
+
+
+def _num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+_OPT_STR = (lambda v: v is None or _str(v), "a string or null")
+_REQ_STR = (_str, "a non-empty string")
+_OPT_NUM = (lambda v: v is None or _num(v), "a number or null")
+_OPT_INT = (lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool)), "an integer or null")
+_OPT_BOOL = (lambda v: v is None or isinstance(v, bool), "true, false or null")
+
+OPS = {
+    # op: (function, {argument: (required, check)})
+    "joints": (joints, {"model": (True, _REQ_STR)}),
+    "preview": (preview, {"model": (True, _REQ_STR), "joint": (False, _OPT_STR), "station_mm": (False, _OPT_NUM),
+                          "sensor": (False, _OPT_STR)}),
+    "simulate": (simulate, {"model": (True, _REQ_STR), "joint": (False, _OPT_STR), "out": (True, _REQ_STR),
+                            "sensor": (False, _OPT_STR), "as_built": (False, _OPT_STR), "seed": (False, _OPT_INT),
+                            "condition": (False, _OPT_STR), "step_mm": (False, _OPT_NUM)}),
+    "adapt": (adapt, {"model": (True, _REQ_STR), "joint": (False, _OPT_STR), "scan": (True, _REQ_STR),
+                      "out_dir": (True, _REQ_STR), "cell": (False, _OPT_STR), "force": (False, _OPT_BOOL)}),
+    "export_krl": (export_krl, {"out_dir": (True, _REQ_STR), "target_dir": (True, _REQ_STR), "name": (False, _OPT_STR)}),
+}
+"""The ops and their arguments; an argument given as null takes the function's default."""
+
+
+def _arguments(request) -> tuple:
+    if not isinstance(request, dict):
+        raise HostRequestError(f"request: expected a JSON object, got {type(request).__name__}")
+    if request.get("protocol") != PROTOCOL:
+        raise HostRequestError(f"protocol: expected '{PROTOCOL}', got {request.get('protocol')!r}")
+    if request.get("version") != VERSION:
+        raise HostRequestError(f"version: this core speaks version {VERSION} of {PROTOCOL}, got {request.get('version')!r}")
+    op = request.get("op")
+    if op not in OPS:
+        raise HostRequestError(f"op: unknown op {op!r} (known: {', '.join(OPS)})")
+    fn, spec = OPS[op]
+    args = {k: v for k, v in request.items() if k not in ("protocol", "version", "op")}
+    unknown = sorted(set(args) - set(spec))
+    if unknown:
+        raise HostRequestError(f"{op}: unknown argument(s) {', '.join(unknown)} (known: {', '.join(spec)})")
+    for k, (required, (check, what)) in spec.items():
+        if required and k not in args:
+            raise HostRequestError(f"{op}: missing argument '{k}'")
+        if k in args and not check(args[k]):
+            raise HostRequestError(f"{op}: argument '{k}' must be {what}, got {args[k]!r}")
+    return op, fn, {k: v for k, v in args.items() if v is not None}
+
+
+def _envelope(**kw) -> dict:
+    return {"protocol": PROTOCOL, "version": VERSION, **kw}
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split()) or "error"
+
+
+def run(request: dict) -> dict:
+    """Answer one request dict; never raises (see the module docstring)."""
+    try:
+        op, fn, args = _arguments(request)
+        result = fn(**args)
+        return _envelope(**{**result, "protocol": PROTOCOL, "version": VERSION}, ok=True, op=op)
+    except BimAdaptError as exc:
+        return _envelope(ok=False, error=_one_line(exc), exit_code=int(getattr(exc, "exit_code", EXIT_BAD_INPUT)))
+    except ValueError as exc:  # a bad argument caught by a public entry point
+        return _envelope(ok=False, error=_one_line(exc), exit_code=EXIT_BAD_INPUT)
+    except Exception as exc:  # noqa: BLE001 - the protocol never returns a traceback
+        return _envelope(ok=False, error=_one_line(f"internal error: {type(exc).__name__}: {exc}"),
+                         exit_code=EXIT_INTERNAL)
+
+
+def _read_request(src: str):
+    try:
+        text = sys.stdin.read() if src == "-" else Path(src).read_text(encoding="utf-8")
+    except OSError as exc:
+        return None, _envelope(ok=False, error=_one_line(f"{src}: cannot read the request: {exc}"),
+                               exit_code=EXIT_BAD_INPUT)
+    try:
+        return json.loads(text), None
+    except ValueError as exc:
+        return None, _envelope(ok=False, error=_one_line(f"{src}: not a JSON request: {exc}"), exit_code=EXIT_BAD_INPUT)
+
+
+def main(argv=None) -> int:
+    """``python -m bimadapt.hostapi REQUEST.json [RESPONSE.json]`` ('-' or absent response: stdout;
+    '-' request: stdin). Exit code: 0 ok, 2 bad input, 3 internal error; the response says why."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if len(argv) not in (1, 2) or argv[0] in ("-h", "--help"):
+        print("usage: python -m bimadapt.hostapi REQUEST.json|- [RESPONSE.json|-]", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    src, dst = argv[0], argv[1] if len(argv) == 2 else "-"
+    to_stdout = dst == "-"
+    saved = None
+    if to_stdout:  # keep library chatter off the response stream
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    try:
+        request, response = _read_request(src)
+        if response is None:
+            response = run(request)
+    finally:
+        if saved is not None:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+    text = json.dumps(_plain(response), allow_nan=False) + "\n"
+    if to_stdout:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    else:
+        from .atomic import write_text
+
+        try:
+            write_text(dst, text)
+        except (OSError, BimAdaptError) as exc:
+            print(f"bimadapt: error: {dst}: cannot write the response: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    return 0 if response.get("ok") else int(response.get("exit_code", EXIT_BAD_INPUT))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,202 @@
+"""bimadapt host client: the one module a CAD host (Rhino 8, Grasshopper, Blender) imports.
+
+Standard library only, importable by Python 3.9 (Rhino 8's CPython) and Blender's Python. The host
+never imports bimadapt: the core needs Python 3.11 and binary wheels (open3d, ifcopenshell). This
+client writes a request to a temporary file, runs ``PY -m bimadapt.hostapi REQUEST RESPONSE`` with
+the core's interpreter as a subprocess and returns the response dict (docs/host-protocol.md).
+
+The core's interpreter is, in this order: the ``python`` argument, the environment variable
+``BIMADAPT_PYTHON``, or the interpreter of the ``bimadapt`` command found on PATH.
+
+Every op returns the response dict (``"ok": True`` and the op's fields, lengths in mm) and raises
+``BimAdaptClientError`` when the core answers ``ok: false`` (the one-line message names the file,
+element or property) or when the process fails.
+
+Example::
+
+    import bimadapt_client as bc
+    joints = bc.joints("specimen_butt_joint.ifc")["joints"]
+    scan = bc.simulate("specimen_butt_joint.ifc", joints[0]["id"], "scan.npz")["scan"]
+    geo = bc.adapt("specimen_butt_joint.ifc", joints[0]["id"], scan, "out")
+    geo["layers"]["Toolpath"]        # polyline(s) and the tool frames, mm
+    bc.load_geometry("out/geometry.json")["verdict"]
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+
+PROTOCOL = "bimadapt-host"
+VERSION = 1
+GEOMETRY_FORMAT = "bimadapt-geometry"
+GEOMETRY_VERSION = 1
+ENV_PYTHON = "BIMADAPT_PYTHON"
+
+__all__ = ["BimAdaptClientError", "find_python", "request", "joints", "preview", "simulate", "adapt",
+           "export_krl", "load_geometry", "PROTOCOL", "VERSION"]
+
+
+class BimAdaptClientError(Exception):
+    """The core refused a request (``exit_code`` 2: bad input, 3: internal error) or could not run.
+
+    message : the one-line reason; exit_code : the core's exit code (None if it never ran);
+    response : the response dict when there was one.
+    """
+
+    def __init__(self, message, exit_code=None, response=None):
+        Exception.__init__(self, message)
+        self.message = message
+        self.exit_code = exit_code
+        self.response = response
+
+
+def _python_of_script(script):
+    """The interpreter of a console script: a python beside it (venv/bin, Scripts), else its shebang."""
+    folder = os.path.dirname(os.path.abspath(script))
+    for name in ("python.exe", "python3", "python"):
+        cand = os.path.join(folder, name)
+        if os.path.isfile(cand) and os.access(cand, os.X_OK):
+            return cand
+    try:
+        with open(script, "rb") as fh:
+            first = fh.readline(4096).decode("utf-8", "replace").strip()
+    except OSError:
+        return None
+    if first.startswith("#!"):
+        parts = first[2:].split()
+        if parts and os.path.basename(parts[0]) == "env" and len(parts) > 1:
+            return shutil.which(parts[1])
+        if parts and os.path.isfile(parts[0]):
+            return parts[0]
+    return None
+
+
+def find_python(python=None):
+    """The core's interpreter: ``python``, else $BIMADAPT_PYTHON, else ``bimadapt``'s on PATH."""
+    for source, value in (("python argument", python), (ENV_PYTHON, os.environ.get(ENV_PYTHON))):
+        if value:
+            path = shutil.which(value) or value
+            if not os.path.isfile(path):
+                raise BimAdaptClientError("%s: no Python interpreter at '%s'" % (source, value))
+            return path
+    script = shutil.which("bimadapt")
+    if script:
+        py = _python_of_script(script)
+        if py:
+            return py
+    raise BimAdaptClientError("cannot find the bimadapt core's Python: pass python=..., set %s to the "
+                              "interpreter that has bimadapt installed, or put the bimadapt command on PATH" % ENV_PYTHON)
+
+
+def _child_env():
+    env = dict(os.environ)
+    # a host's own Python settings must not leak into the core's interpreter
+    for k in ("PYTHONHOME", "PYTHONPATH", "PYTHONSTARTUP", "PYTHONNOUSERSITE", "PYTHONEXECUTABLE"):
+        env.pop(k, None)
+    env["PYTHONIOENCODING"] = "utf-8"
+    return env
+
+
+def _last_lines(text, n=3):
+    lines = [ln.strip() for ln in (text or "").splitlines() if ln.strip()]
+    return " | ".join(lines[-n:])
+
+
+def request(op, python=None, timeout=None, **arguments):
+    """Send one request ``op`` with ``arguments`` (None values are left out) and return the response.
+
+    timeout : seconds before the core is stopped (None: wait). Raises BimAdaptClientError.
+    """
+    py = find_python(python)
+    req = {"protocol": PROTOCOL, "version": VERSION, "op": op}
+    req.update({k: v for k, v in arguments.items() if v is not None})
+    tmp = tempfile.mkdtemp(prefix="bimadapt-host-")
+    req_path = os.path.join(tmp, "request.json")
+    resp_path = os.path.join(tmp, "response.json")
+    try:
+        with open(req_path, "w", encoding="utf-8") as fh:
+            json.dump(req, fh)
+        kwargs = {}
+        if sys.platform == "win32":  # no console window flashing up over the CAD host
+            kwargs["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
+        try:
+            proc = subprocess.run([py, "-m", "bimadapt.hostapi", req_path, resp_path], stdin=subprocess.DEVNULL,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_child_env(), timeout=timeout,
+                                  **kwargs)
+        except subprocess.TimeoutExpired:
+            raise BimAdaptClientError("%s: the core did not answer within %s s" % (op, timeout))
+        except OSError as exc:
+            raise BimAdaptClientError("cannot run the core's Python '%s': %s" % (py, exc))
+        stderr = proc.stderr.decode("utf-8", "replace")
+        try:
+            with open(resp_path, "r", encoding="utf-8") as fh:
+                response = json.load(fh)
+        except (OSError, ValueError):
+            why = _last_lines(stderr) or "no output"
+            raise BimAdaptClientError("%s: the core (%s) exited with code %d without a response: %s"
+                                      % (op, py, proc.returncode, why), exit_code=proc.returncode)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if not isinstance(response, dict) or response.get("protocol") != PROTOCOL:
+        raise BimAdaptClientError("%s: the core's answer is not a %s response" % (op, PROTOCOL), exit_code=proc.returncode)
+    if not response.get("ok"):
+        raise BimAdaptClientError(response.get("error") or "%s failed" % op, exit_code=response.get("exit_code"),
+                                  response=response)
+    return response
+
+
+def _path(p):
+    return None if p is None else os.path.abspath(os.fspath(p))
+
+
+def joints(model, python=None, timeout=None):
+    """The model's joints: response["joints"] = [{"id", "name", "kind", "work_type", "length_mm",
+    "workpieces": [{"id", "name", "type", "role"}], ...}]."""
+    return request("joints", python=python, timeout=timeout, model=_path(model))
+
+
+def preview(model, joint=None, station_mm=None, sensor=None, python=None, timeout=None):
+    """Geometry (layers Design, Sections, Visible) of ``joint`` at ``station_mm`` (default: its middle)."""
+    return request("preview", python=python, timeout=timeout, model=_path(model), joint=joint,
+                   station_mm=None if station_mm is None else float(station_mm), sensor=sensor)
+
+
+def simulate(model, joint, out, sensor=None, as_built=None, seed=None, condition=None, step_mm=None, python=None,
+             timeout=None):
+    """Simulate a scan into ``out`` (.npz, with .truth.json): response {"scan", "truth", "profiles", "points"}."""
+    return request("simulate", python=python, timeout=timeout, model=_path(model), joint=joint, out=_path(out),
+                   sensor=sensor, as_built=as_built, seed=None if seed is None else int(seed), condition=condition,
+                   step_mm=None if step_mm is None else float(step_mm))
+
+
+def adapt(model, joint, scan, out_dir, cell=None, force=False, python=None, timeout=None):
+    """Adapt ``joint`` to ``scan`` into ``out_dir``: the geometry dict (also OUT_DIR/geometry.json)."""
+    return request("adapt", python=python, timeout=timeout, model=_path(model), joint=joint, scan=_path(scan),
+                   out_dir=_path(out_dir), cell=_path(cell), force=bool(force))
+
+
+def export_krl(out_dir, target_dir, name=None, python=None, timeout=None):
+    """Write the KRL program of an adapt output into ``target_dir``: response {"src", "dat", "files"}."""
+    return request("export_krl", python=python, timeout=timeout, out_dir=_path(out_dir),
+                   target_dir=_path(target_dir), name=name)
+
+
+def load_geometry(path):
+    """A geometry dict from a geometry.json file (format bimadapt-geometry, version 1)."""
+    try:
+        with open(os.fspath(path), "r", encoding="utf-8") as fh:
+            geo = json.load(fh)
+    except OSError as exc:
+        raise BimAdaptClientError("%s: cannot read the geometry file: %s" % (path, exc))
+    except ValueError as exc:
+        raise BimAdaptClientError("%s: not a JSON geometry file: %s" % (path, exc))
+    if not isinstance(geo, dict) or geo.get("format") != GEOMETRY_FORMAT:
+        raise BimAdaptClientError("%s: format: expected '%s'" % (path, GEOMETRY_FORMAT))
+    if geo.get("version") != GEOMETRY_VERSION:
+        raise BimAdaptClientError("%s: version: expected %d, got %r" % (path, GEOMETRY_VERSION, geo.get("version")))
+    if not isinstance(geo.get("layers"), dict):
+        raise BimAdaptClientError("%s: layers: missing" % path)
+    return geo
