@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test setup system samples bench clean
+.PHONY: demo test setup system samples bench clean rhino-wheel
 
 setup: $(STAMP)
 
@@ -29,6 +29,9 @@ samples: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/bimadapt bench
+
+rhino-wheel: $(STAMP)
+	$(BIN)/python scripts/build_rhino_wheel.py
 
 clean:
 	rm -rf $(VENV) out
