@@ -169,7 +169,18 @@ def _element_label(e) -> str:
     return f"{e.is_a()} {e.GlobalId}{name}"
 
 
-def _tessellate(f, path, elements, mm) -> dict:
+def tessellate_elements(f, elements, chord_error_mm: float = CHORD_ERROR_MM) -> dict:
+    """{GlobalId: (vertices (V,3) float mm world, faces (F,3) int)} of ``elements`` (design Body only).
+
+    The one tessellation of IFC bodies (read_ifc and joint discovery use it): IfcOpenShell's kernel in
+    world coordinates, openings subtracted, any representation type, user-defined views (bimadapt's
+    AS_PERCEIVED bodies) left out. ``chord_error_mm`` bounds the arc chord error; planar faces are
+    exact whatever it is.
+    """
+    return _tessellate(f, None, elements, None, chord_error_mm)
+
+
+def _tessellate(f, path, elements, mm, chord_error_mm: float = CHORD_ERROR_MM) -> dict:
     """{GlobalId: (vertices (V,3) mm world, faces (F,3))} for elements with a Body."""
     import multiprocessing
 
@@ -179,7 +190,7 @@ def _tessellate(f, path, elements, mm) -> dict:
         return {}
     settings = geom.settings()
     settings.set("use-world-coords", True)
-    settings.set("mesher-linear-deflection", CHORD_ERROR_MM / 1000.0)
+    settings.set("mesher-linear-deflection", chord_error_mm / 1000.0)
     settings.set("mesher-angular-deflection", 0.1)
     settings.set("weld-vertices", True)
     # the design body: every context but user-defined views (bimadapt's AS_PERCEIVED results, say),
@@ -323,6 +334,8 @@ class _Writer:
         self.counter = 0
         self.assigned = set()
         self.scale = {"MILLIMETRE": 1.0, "METRE": 1000.0}[length_unit]  # mm per unit
+        self.deg = 1.0  # degrees per plane angle unit
+        self.owner_history = None
         self.project = self.create("IfcProject", name)
         length = self.api.unit.add_si_unit(f, unit_type="LENGTHUNIT", prefix="MILLI" if length_unit == "MILLIMETRE" else None)
         area = self.api.unit.add_si_unit(f, unit_type="AREAUNIT", prefix="MILLI" if length_unit == "MILLIMETRE" else None)
@@ -427,6 +440,9 @@ class _Writer:
         fs = f.createIfcTriangulatedFaceSet(pts, None, True, idx, None)
         return f.createIfcShapeRepresentation(self.body, "Body", "Tessellation", [fs])
 
+    def assign_rep(self, product, rep):
+        self.api.geometry.assign_representation(self.f, product=product, representation=rep)
+
     def axis_rep(self, length_mm):
         f = self.f
         line = f.createIfcPolyline(
@@ -437,6 +453,8 @@ class _Writer:
     def measure(self, p: S.Prop, value):
         if p.quantity == "length":
             value = self.u(value)
+        elif p.quantity == "angle":
+            value = float(value) / self.deg
         if p.quantity == "text":
             return self.f.create_entity(p.ifc_type, str(value))
         return self.f.create_entity(p.ifc_type, float(value))
@@ -446,13 +464,108 @@ class _Writer:
         if p.kind in ("single", "enum"):
             return f.createIfcPropertySingleValue(p.name, None, self.measure(p, value), None)
         if p.kind == "bounded":
-            return f.createIfcPropertyBoundedValue(p.name, None, self.measure(p, value.upper), self.measure(p, value.lower), None, None)
+            # by keyword: IFC2X3's IfcPropertyBoundedValue has no SetPointValue
+            return f.create_entity("IfcPropertyBoundedValue", Name=p.name, UpperBoundValue=self.measure(p, value.upper),
+                                   LowerBoundValue=self.measure(p, value.lower))
         return f.createIfcPropertyListValue(p.name, None, [self.measure(p, v) for v in value], None)
 
     def pset(self, obj, pset_name, values: dict, key):
         props = [self.prop_entity(S.prop(pset_name, n), v) for n, v in values.items()]
-        ps = self.f.createIfcPropertySet(self.guid(f"pset:{key}:{pset_name}"), None, pset_name, None, props)
-        self.f.createIfcRelDefinesByProperties(self.guid(f"rel:{key}:{pset_name}"), None, None, None, [obj], ps)
+        oh = self.owner_history
+        ps = self.f.createIfcPropertySet(self.guid(f"pset:{key}:{pset_name}"), oh, pset_name, None, props)
+        self.f.createIfcRelDefinesByProperties(self.guid(f"rel:{key}:{pset_name}"), oh, None, None, [obj], ps)
+
+
+def _add_joint(w, key, jt: Joint, a, b, ifc_class):
+    """Write one joint into ``w.f``: element, placement, axis, psets, connection, fill task; (joint, task)."""
+    f = w.f
+    e = w.create(ifc_class, jt.name, key=f"joint:{key}", predefined_type="USERDEFINED")
+    e.ObjectType = "SEALANT_JOINT" if jt.fill.work_type == "caulking" else jt.fill.work_type.upper() + "_JOINT"
+    w.place(e, jt.T_world_joint)
+    axis = w.axis_rep(jt.length_mm)
+    if axis is not None:
+        w.assign_rep(e, axis)
+    values = joint_property_values(jt)
+    for pset_name, vals in values.items():
+        if S.PSETS[pset_name].on == "joint":
+            w.pset(e, pset_name, vals, f"joint:{key}")
+    f.createIfcRelConnectsWithRealizingElements(
+        w.guid(f"connects:{key}"), w.owner_history, f"{jt.name} connection", None, None, a, b, [e], jt.kind.upper(),
+    )
+    task = w.create("IfcTask", f"Fill {jt.name}", key=f"task:{key}", predefined_type="USERDEFINED")
+    task.ObjectType = S.TASK_OBJECT_TYPE
+    task.IsMilestone = False
+    task.Description = f"{jt.fill.work_type} of joint {jt.name}"
+    w.pset(task, S.PREFIX + "FillTask", values[S.PREFIX + "FillTask"], f"task:{key}")
+    f.createIfcRelAssignsToProduct(w.guid(f"assigns:{key}"), w.owner_history, None, None, [task], None, e)
+    return e, task
+
+
+class _ModelEditor(_Writer):
+    """Adds bimadapt entities to an existing model (any schema, its own units), touching nothing in it.
+
+    Entities are created directly (no ifcopenshell.api owner-history prompts), reusing the model's
+    first IfcOwnerHistory (mandatory in IFC2X3).
+    """
+
+    def __init__(self, f, namespace: str):
+        import ifcopenshell.api
+
+        self.api, self.f, self.name = ifcopenshell.api, f, namespace
+        self.counter = 0
+        self.assigned = set()
+        self.scale, self.deg = length_scale_to_mm(f), angle_scale_to_deg(f)
+        self.owner_history = next(iter(f.by_type("IfcOwnerHistory")), None)
+        self.axis = self._axis_context()
+
+    def _axis_context(self):
+        f = self.f
+        subs = [c for c in f.by_type("IfcGeometricRepresentationSubContext")
+                if c.ContextIdentifier == "Axis" and c.ContextType == "Model"]
+        if subs:
+            return subs[0]
+        model = [c for c in f.by_type("IfcGeometricRepresentationContext", include_subtypes=False) if c.ContextType == "Model"]
+        if not model:
+            return None
+        return f.create_entity("IfcGeometricRepresentationSubContext", ContextIdentifier="Axis", ContextType="Model",
+                               ParentContext=model[0], TargetView="GRAPH_VIEW")
+
+    def create(self, ifc_class, name, key=None, predefined_type=None):
+        self.counter += 1
+        e = self.f.create_entity(ifc_class, GlobalId=self.guid(key or f"{ifc_class}:{name}:{self.counter}"),
+                                 OwnerHistory=self.owner_history, Name=name)
+        if predefined_type and hasattr(e, "PredefinedType"):
+            e.PredefinedType = predefined_type
+        if hasattr(e, "TaskId"):  # IFC2X3: mandatory
+            e.TaskId = (key or name)[:255]
+        return e
+
+    def place(self, product, T_mm):
+        f = self.f
+        T = np.asarray(T_mm, dtype=np.float64)
+        loc = f.createIfcCartesianPoint([float(v) / self.scale for v in T[:3, 3]])
+        axes = f.createIfcAxis2Placement3D(loc, f.createIfcDirection([float(v) for v in T[:3, 2]]),
+                                           f.createIfcDirection([float(v) for v in T[:3, 0]]))
+        product.ObjectPlacement = f.createIfcLocalPlacement(None, axes)
+
+    def assign_rep(self, product, rep):
+        product.Representation = self.f.createIfcProductDefinitionShape(None, None, [rep])
+
+    def axis_rep(self, length_mm):
+        return None if self.axis is None else super().axis_rep(length_mm)
+
+
+def add_joint(f, joint: Joint, element_a, element_b, *, key: str, namespace: str,
+              ifc_class: str = "IfcBuildingElementProxy"):
+    """Add ``joint`` between two elements of an open model ``f`` (any schema, its own units).
+
+    The same entities write_ifc writes (docs/metadata.md): the joint element with its placement
+    (the joint frame ``joint.T_world_joint``, mm, world), an Axis curve, the joint property sets, the
+    IfcRelConnectsWithRealizingElements (A = ``element_a``) and the IfcTask with BIMADAPT_FillTask.
+    GlobalIds are deterministic in (``namespace``, ``key``). Returns (joint element, task); the caller
+    places the joint in a spatial container and writes the file.
+    """
+    return _add_joint(_ModelEditor(f, namespace), key, joint, element_a, element_b, ifc_class)
 
 
 def write_ifc(path, name: str, elements: list[ElementDesign], joints: list[JointDesign],
@@ -470,26 +583,7 @@ def write_ifc(path, name: str, elements: list[ElementDesign], joints: list[Joint
         w.api.geometry.assign_representation(f, product=e, representation=rep)
         made[el.key] = e
     for jd in joints:
-        jt = jd.joint
-        e = w.create(jd.ifc_class, jt.name, key=f"joint:{jd.key}", predefined_type="USERDEFINED")
-        e.ObjectType = "SEALANT_JOINT" if jt.fill.work_type == "caulking" else jt.fill.work_type.upper() + "_JOINT"
-        w.place(e, jt.T_world_joint)
-        w.api.geometry.assign_representation(f, product=e, representation=w.axis_rep(jt.length_mm))
-        values = joint_property_values(jt)
-        for pset_name, vals in values.items():
-            if S.PSETS[pset_name].on == "joint":
-                w.pset(e, pset_name, vals, f"joint:{jd.key}")
-        f.createIfcRelConnectsWithRealizingElements(
-            w.guid(f"connects:{jd.key}"), None, f"{jt.name} connection", None, None,
-            made[jd.workpiece_a], made[jd.workpiece_b], [e], jt.kind.upper(),
-        )
-        task = w.create("IfcTask", f"Fill {jt.name}", key=f"task:{jd.key}", predefined_type="USERDEFINED")
-        task.ObjectType = S.TASK_OBJECT_TYPE
-        task.IsMilestone = False
-        task.Description = f"{jt.fill.work_type} of joint {jt.name}"
-        w.pset(task, S.PREFIX + "FillTask", values[S.PREFIX + "FillTask"], f"task:{jd.key}")
-        f.createIfcRelAssignsToProduct(w.guid(f"assigns:{jd.key}"), None, None, None, [task], None, e)
-        made[f"joint:{jd.key}"] = e
+        made[f"joint:{jd.key}"], _ = _add_joint(w, jd.key, jd.joint, made[jd.workpiece_a], made[jd.workpiece_b], jd.ifc_class)
     products = [made[k] for k in made]
     f.createIfcRelContainedInSpatialStructure(w.guid("contained"), None, None, None, products, w.storey)
     w.fix_guids()
