@@ -165,3 +165,33 @@ def test_a_workpiece_without_geometry_gets_exit_2(tmp_path, capsys):
     f.write(str(bad))
     assert main(["joints", str(bad)]) == 2
     assert "has no Body geometry" in capsys.readouterr().err
+
+
+def test_discovering_joints_writes_a_model_that_validates_and_lists_them(tmp_path, capsys):
+    from model.helpers_building import write_building
+
+    truth = write_building(tmp_path / "b.ifc")
+    out = tmp_path / "b.joints.ifc"
+    assert main(["joints", "discover", str(tmp_path / "b.ifc"), "--gap", "2..25", "-o", str(out)]) == 0
+    assert f"{len(truth)} joint(s) proposed" in capsys.readouterr().out
+    assert (tmp_path / "b.joints.csv").is_file()
+    assert main(["validate", str(out)]) == 0
+    assert main(["joints", str(out)]) == 0
+    assert f"{len(truth)} joint(s)" in capsys.readouterr().out
+
+
+def test_validating_an_ifc2x3_joint_model_says_the_ids_does_not_apply(tmp_path, capsys):
+    from model.helpers_building import write_building
+
+    write_building(tmp_path / "b.ifc", schema="IFC2X3")
+    out = tmp_path / "b.joints.ifc"
+    assert main(["joints", "discover", str(tmp_path / "b.ifc"), "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["validate", str(out)]) == 0
+    assert "not applicable to IFC2X3" in capsys.readouterr().out
+
+
+def test_a_bad_gap_range_for_discovery_is_refused_by_the_parser(tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        main(["joints", "discover", str(tmp_path / "b.ifc"), "--gap", "25..2", "-o", str(tmp_path / "o.ifc")])
+    assert exc.value.code == 2

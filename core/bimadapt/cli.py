@@ -266,6 +266,32 @@ def _sensor(name):
         raise BimAdaptError(str(exc)) from None
 
 
+def _cmd_joints_discover(args) -> int:
+    from .model.discover import discover_joints, summary_lines, write_discovered
+
+    review = args.review or str(Path(args.output).with_suffix(".csv"))
+    proposals = discover_joints(args.model, gap_mm=args.gap)
+    write_discovered(args.model, proposals, args.output, review)
+    print("\n".join(summary_lines(args.model, proposals, args.output, review)))
+    return EXIT_OK
+
+
+def _discover_parser() -> argparse.ArgumentParser:
+    from .model.discover import parse_gap_range
+
+    d = argparse.ArgumentParser(prog="bimadapt joints discover",
+                                description="propose joints (pairs of parallel, facing faces across a gap) in a model "
+                                            "that carries none; writes a new model and a review list")
+    d.add_argument("model", metavar="MODEL")
+    d.add_argument("--gap", type=parse_gap_range, default=(2.0, 25.0), metavar="MIN..MAX",
+                   help="gap range in mm, both ends inclusive (default 2..25)")
+    d.add_argument("-o", "--output", required=True, metavar="OUT.ifc")
+    d.add_argument("--review", default=None, metavar="OUT.csv",
+                   help="review list, CSV or .json (default: OUT.csv beside OUT.ifc)")
+    d.set_defaults(func=_cmd_joints_discover)
+    return d
+
+
 def _cmd_host(args) -> int:
     from .hostapi import main as host_main
 
@@ -281,7 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("models", nargs="+", metavar="MODEL")
     v.set_defaults(func=_cmd_validate)
 
-    j = sub.add_parser("joints", help="list a model's joints with ids, kinds and workpieces")
+    j = sub.add_parser("joints", help="list a model's joints with ids, kinds and workpieces; "
+                                      "`joints discover MODEL --gap 2..25 -o OUT.ifc` proposes joints")
     j.add_argument("model", metavar="MODEL")
     j.add_argument("--json", action="store_true", help="machine-readable output")
     j.set_defaults(func=_cmd_joints)
@@ -401,7 +428,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:2] == ["joints", "discover"]:
+        args = _discover_parser().parse_args(argv[2:])
+    else:
+        args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except BimAdaptError as exc:
