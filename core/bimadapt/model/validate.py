@@ -68,8 +68,15 @@ def validate_model(path, ids_path=None) -> Verdict:
 
         issues = validate_ifc_file(path)
         checks.append(Check("ifcopenshell.validate (express rules)", not issues, issues))
-        ok, fails = ids_report(path, ids_path or ids_file())
-        checks.append(Check("IDS bimadapt.ids (ifctester)", ok, fails))
+        from .ifc import open_ifc
+
+        if open_ifc(path).schema == "IFC2X3":
+            # the IDS's applicability names IFC4 and IFC4X3 (ifctester 0.9 cannot check IFC2X3 bounded
+            # values); an IFC2X3 model is checked by the express rules and bimadapt's own reading below
+            checks.append(Check("IDS bimadapt.ids (ifctester): not applicable to IFC2X3", True))
+        else:
+            ok, fails = ids_report(path, ids_path or ids_file())
+            checks.append(Check("IDS bimadapt.ids (ifctester)", ok, fails))
     else:
         from .usd import validate_usd_file
 
