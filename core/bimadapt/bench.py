@@ -206,9 +206,13 @@ def _plan_record(pj, joint, truth, case: Case, plots) -> dict:
     from .pipeline import plan as plan_stage
     from .plan.evaluate import plan_errors, plot_plan_errors
 
-    t0 = time.perf_counter()
-    fp = plan_stage(pj, joint)
-    per_profile_plan = (time.perf_counter() - t0) / max(1, pj.n_profiles)
+    times, cpu = [], []
+    for _ in range(3):  # planning is deterministic: the median of three runs, the machine being shared
+        t0, c0 = time.perf_counter(), time.process_time()
+        fp = plan_stage(pj, joint)
+        times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    per_profile_plan = float(np.median(times)) / max(1, pj.n_profiles)
     planned = np.asarray(fp.ok, dtype=bool) & truth.valid
     T_plan = np.where(planned[:, None, None], fp.T_world_gap, np.nan)
     area_true = truth.area_normal_mm2 if truth.area_normal_mm2 is not None else truth.area_mm2
@@ -220,6 +224,8 @@ def _plan_record(pj, joint, truth, case: Case, plots) -> dict:
     out["plan_refused"] = fp.refused
     total = 1000.0 * (pj.seconds + per_profile_plan)
     out["ms_per_profile_total_median"] = float(np.nanmedian(total[truth.valid]))
+    out["ms_per_profile_plan"] = 1000.0 * per_profile_plan
+    out["ms_per_profile_plan_cpu"] = 1000.0 * float(np.median(cpu)) / max(1, pj.n_profiles)
     if plots:
         Path(plots).mkdir(parents=True, exist_ok=True)
         plot_plan_errors(err, Path(plots) / (case.name.replace("/", "_") + ".png"), title=f"{case.name} ({case.condition})")
@@ -345,12 +351,13 @@ def plan_lines(report: dict) -> list[str]:
     if not rows:
         return []
     out = [f"{'case':34s} {'pos mean':>9s} {'pos sd':>7s} {'ori mean':>9s} {'ori sd':>7s} {'Y mean':>7s} {'Z mean':>7s} "
-           f"{'RotX':>6s} {'RotY':>6s} {'RotZ':>6s} {'area':>6s} {'ms tot':>7s}"]
+           f"{'RotX':>6s} {'RotY':>6s} {'RotZ':>6s} {'area':>6s} {'ms tot':>7s} {'ms plan':>7s} {'cpu':>6s}"]
     for r in rows:
         out.append(f"{r['case']:34s} {r['plan_position_mean_mm']:9.4f} {r['plan_position_std_mm']:7.4f} "
                    f"{r['plan_orientation_mean_deg']:9.3f} {r['plan_orientation_std_deg']:7.3f} {r['y_mean_mm']:7.4f} "
                    f"{r['z_mean_mm']:7.4f} {r['rot_x_mean_deg']:6.3f} {r['rot_y_mean_deg']:6.3f} {r['rot_z_mean_deg']:6.3f} "
-                   f"{r['plan_area_mean_mm2']:6.3f} {r['ms_per_profile_total_median']:7.2f}")
+                   f"{r['plan_area_mean_mm2']:6.3f} {r['ms_per_profile_total_median']:7.2f} "
+                   f"{r.get('ms_per_profile_plan', float('nan')):7.3f} {r.get('ms_per_profile_plan_cpu', float('nan')):6.3f}")
     return out
 
 

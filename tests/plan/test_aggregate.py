@@ -116,7 +116,9 @@ def test_noise_free_straight_joint_aggregates_to_the_design():
 @pytest.mark.parametrize("method", ["savgol", "central", "moving"])
 def test_smoothing_brings_noisy_corners_below_the_per_profile_error(rng, method):
     pp, truth = specimen_profiles("straight", noise_mm=0.05, rng=rng)
-    raw = aggregate(pp, AggregateOptions(hampel=HampelOptions(enabled=False), smoothing=SmoothingOptions("none")))
+    # no smoothing at all: raw poses, and a spline interpolating their centres
+    raw = aggregate(pp, AggregateOptions(hampel=HampelOptions(enabled=False), smoothing=SmoothingOptions("none"),
+                                         tangent="spline"))
     sm = aggregate(pp, AggregateOptions(smoothing=SmoothingOptions(method, 9)))
     e_raw = position_errors(raw.T_world_gap, truth.T_world_gap).mean()
     e_sm = position_errors(sm.T_world_gap, truth.T_world_gap).mean()
@@ -135,9 +137,9 @@ def test_the_default_smoothing_beats_the_per_profile_corners_on_every_wavy_speci
 def test_savgol_follows_the_left_right_wave_better_than_the_central_average(rng):
     pp, truth = specimen_profiles("left-right", noise_mm=0.02, rng=rng)
     err = {}
-    for m in ("savgol", "central"):
+    for m in ("savgol", "central"):  # the pose smoothing sets the corners (widths, areas, t)
         agg = aggregate(pp, AggregateOptions(smoothing=SmoothingOptions(m, 9)))
-        err[m] = position_errors(agg.T_world_gap, truth.T_world_gap).mean()
+        err[m] = np.abs(agg.corners_world - truth.corners).mean()
     assert err["savgol"] < err["central"]
 
 
@@ -157,17 +159,17 @@ def test_frames_are_orthonormal_and_c1_in_orientation_on_a_noisy_sinusoidal_join
     R = agg.T_world_gap[:, :3, :3]
     np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
-    # C1: the angular rate is continuous across every knot (one-sided rates from either side agree)
-    eps = 1e-4
-    knots = agg.stations_mm[1:-1]
+    # C1: dR/ds is continuous across every knot: second-order one-sided differences from either
+    # side agree (a path that is only C1, whose g is only C0, differs by ~1e-2 here)
+    e = 1e-3
+    k = agg.stations_mm[1:-1]
 
-    def rate(s0, s1):
-        a, b = agg.frames_at([s0, s1])
-        return geodesic_deg(a[:3, :3], b[:3, :3]) / (s1 - s0)
+    def rot(s):
+        return agg.frames_at(s)[:, :3, :3]
 
-    left = np.array([rate(k - 2 * eps, k - eps) for k in knots])
-    right = np.array([rate(k + eps, k + 2 * eps) for k in knots])
-    assert np.max(np.abs(left - right)) < 1e-3 * max(1.0, np.max(np.abs(left)))
+    right = (-3 * rot(k) + 4 * rot(k + e) - rot(k + 2 * e)) / (2 * e)
+    left = (3 * rot(k) - 4 * rot(k - e) + rot(k - 2 * e)) / (2 * e)
+    assert np.max(np.abs(left - right)) < 1e-5
     # and the frames at the stations are the spline frames there
     np.testing.assert_allclose(agg.frames_at(agg.stations_mm), agg.T_world_gap, atol=1e-12)
 
@@ -198,3 +200,211 @@ def test_rejecting_a_joint_with_fewer_than_two_usable_profiles():
     ok[3] = True
     with pytest.raises(ValueError, match="at least 2"):
         aggregate(PerceivedProfiles(pp.T_world_sensor, pp.design_corners, pp.poses, ok=ok))
+
+
+# ---------------------------------------------------------------------------------------------
+# The tangent from a local fit (tangent 'fit', the default)
+
+
+def _mean_geodesic(T_a, T_b):
+    return np.mean([geodesic_deg(a[:3, :3], b[:3, :3]) for a, b in zip(T_a, T_b)])
+
+
+def test_the_fitted_tangent_keeps_the_ends_of_a_noise_free_wavy_joint():
+    # the not-a-knot spline of the smoothed centres is ~3 deg off at the left-right specimen's ends
+    pp, truth = specimen_profiles("left-right")
+    agg = aggregate(pp)
+    ends = [0, 1, pp.n - 2, pp.n - 1]
+    err = [geodesic_deg(agg.T_world_gap[i, :3, :3], truth.T_world_gap[i, :3, :3]) for i in ends]
+    assert max(err) < 0.05
+    old = aggregate(pp, AggregateOptions(tangent="spline"))
+    assert max(geodesic_deg(old.T_world_gap[i, :3, :3], truth.T_world_gap[i, :3, :3]) for i in ends) > 1.0
+
+
+def _jittered(name, rng, lateral_mm=0.09):
+    """Specimen profiles whose sensor poses jitter sideways (both corners move together), as a
+    robot's repeatability does, plus a little independent corner noise."""
+    pp, truth = specimen_profiles(name, noise_mm=0.01, rng=rng)
+    poses = pp.poses.copy()
+    poses[:, :, 0] += rng.normal(0.0, lateral_mm, (pp.n, 1))
+    return PerceivedProfiles(pp.T_world_sensor, pp.design_corners, poses, sigmas=pp.sigmas,
+                             stations_mm=pp.stations_mm), truth
+
+
+@pytest.mark.parametrize("name", ["straight", "left-right", "up-down"])
+def test_the_fitted_tangent_beats_the_spline_derivative_under_sensor_pose_jitter(rng, name):
+    pp, truth = _jittered(name, rng)
+    fit = _mean_geodesic(aggregate(pp).T_world_gap, truth.T_world_gap)
+    spline = _mean_geodesic(aggregate(pp, AggregateOptions(tangent="spline")).T_world_gap, truth.T_world_gap)
+    assert fit < 0.75 * spline
+
+
+def test_the_tangent_window_grows_with_the_noise_up_to_the_bias_bound():
+    from scipy.signal import savgol_coeffs
+
+    from bimadapt.plan.aggregate import TangentFitOptions, tangent_window
+
+    s = np.arange(0.0, 100.0 + 1e-9, 2.0)
+    o = TangentFitOptions()
+    w = [tangent_window(s, sigma, o) for sigma in (0.0, 0.01, 0.03, 0.1, 1.0)]
+    assert w[0] == 7 and w == sorted(w) and w[-1] == w[-2]
+
+    def gain(W, h=2.0, lam=50.0):
+        c = savgol_coeffs(W, o.polyorder, deriv=1, delta=h, use="dot")
+        return np.sum(c * np.sin(2 * np.pi / lam * (np.arange(W) - W // 2) * h)) / (2 * np.pi / lam)
+
+    # the widest window keeps 99 % of a 50 mm wave's slope, the next one would not
+    assert gain(w[-1]) >= 0.99 > gain(w[-1] + 2)
+    # finer stations: the same length in mm, more samples
+    assert tangent_window(np.arange(0.0, 100.0 + 1e-9, 1.0), 1.0, o) > w[-1]
+    assert tangent_window(s, 1.0, TangentFitOptions(window=9)) == 9
+
+
+def test_the_path_noise_is_read_from_the_fourth_differences(rng):
+    from bimadapt.plan.aggregate import path_noise_mm
+
+    s = np.arange(0.0, 400.0, 2.0)
+    smooth_path = np.column_stack([s, 2.0 * np.sin(s / 30.0), 1.0 * np.cos(s / 25.0)])
+    assert path_noise_mm(smooth_path) < 0.003
+    noisy = smooth_path + np.column_stack([np.zeros_like(s), rng.normal(0, 0.05, (len(s), 2))])
+    assert abs(path_noise_mm(noisy) - 0.05 * np.sqrt(2)) < 0.15 * 0.05 * np.sqrt(2)
+
+
+def _stations(kind, rng):
+    if kind == "uneven":
+        return np.cumsum(rng.uniform(1.5, 2.5, 30))
+    s = np.arange(30) * 2.0
+    if kind == "pulled-in ends":  # a collection plan keeps its end profiles 0.05 mm inside the joint
+        s[0], s[-1] = 0.05, s[-1] - 0.05
+    return s
+
+
+@pytest.mark.parametrize("kind", ["uniform", "pulled-in ends", "uneven"])
+def test_local_fit_derivatives_match_a_naive_polyfit(rng, kind):
+    from bimadapt.plan.aggregate import local_fit_derivatives
+
+    s = _stations(kind, rng)
+    y = np.column_stack([np.sin(s / 9.0), s**2 / 100.0]) + rng.normal(0, 0.01, (30, 2))
+    d0, d1, d2 = local_fit_derivatives(s, y, 9, 3)
+    for i in range(30):
+        j0 = min(max(i - 4, 0), 30 - 9)
+        for k in range(2):
+            c = np.polyfit(s[j0:j0 + 9] - s[i], y[j0:j0 + 9, k], 3)
+            np.testing.assert_allclose([d0[i, k], d1[i, k], d2[i, k]], [c[3], c[2], 2 * c[1]], atol=1e-8)
+
+
+@pytest.mark.parametrize("kind", ["uniform", "pulled-in ends"])
+def test_the_end_refits_match_a_naive_polyfit_of_the_chosen_window(rng, kind):
+    from bimadapt.plan.aggregate import local_fit_derivatives, refit_ends
+
+    s = _stations(kind, rng)
+    y = np.column_stack([np.sin(s / 9.0), np.cos(s / 7.0), s / 10.0]) + rng.normal(0, 0.02, (30, 3))
+    d0, d1, d2 = refit_ends(s, y, local_fit_derivatives(s, y, 9, 5), 9, 0.02)
+    # every end station's slope is some end-anchored polynomial fit: find it among the candidates
+    for i in (0, 1, 2, 3, 26, 27, 28, 29):
+        found = False
+        for q in range(1, 6):
+            for V in range(q + 2, 20):
+                lo, hi = (0, V) if i < 15 else (30 - V, 30)
+                c = np.polyfit(s[lo:hi] - s[i], y[lo:hi], q)
+                if np.allclose([c[-1], c[-2]], [d0[i], d1[i]], atol=1e-8):
+                    found = True
+        assert found, i
+
+
+def test_the_quintic_hermite_path_reproduces_a_quintic_and_its_derivatives():
+    from bimadapt.plan.aggregate import quintic_hermite
+
+    s = np.array([0.0, 1.5, 2.0, 4.5, 7.0])
+    P = np.poly1d([0.01, -0.1, 0.3, -1.0, 2.0, 0.5])
+    y = P(s)[:, None]
+    pp = quintic_hermite(s, y, P.deriv(1)(s)[:, None], P.deriv(2)(s)[:, None])
+    u = np.linspace(0, 7, 57)
+    np.testing.assert_allclose(pp(u)[:, 0], P(u), atol=1e-10)
+    np.testing.assert_allclose(pp(u, 1)[:, 0], P.deriv(1)(u), atol=1e-9)
+
+
+def _stepped(rng, step_mm=0.25, theta_sd_deg=0.02, sensor_sigma=0.09):
+    """Straight specimen whose workpiece A steps 0.25 mm sideways at profile 20 (a profiler's edge
+    moving on by a laser point, or the robot's repeatability) and whose angles carry 0.02 deg of
+    noise, with fits' own sigmas of 0.064 mm / 0.002 deg and the sensor pose's ``sensor_sigma``."""
+    from bimadapt.plan.perceived import rot2_batch
+
+    pp, truth = specimen_profiles("straight")
+    poses = pp.poses.copy()
+    poses[:, :, 0] += rng.normal(0.0, 0.003, (pp.n, 2))
+    poses[20, 0, 0] += step_mm
+    for w in range(2):  # turn each workpiece about its own corners' midpoint, not the sensor origin
+        ref = pp.design_corners[:, 2 * w:2 * w + 2].mean(axis=1)
+        q = np.einsum("pij,pj->pi", rot2_batch(poses[:, w, 2]), ref) + poses[:, w, :2]
+        poses[:, w, 2] += rng.normal(0.0, theta_sd_deg, pp.n)
+        poses[:, w, :2] = q - np.einsum("pij,pj->pi", rot2_batch(poses[:, w, 2]), ref)
+    return PerceivedProfiles(pp.T_world_sensor, pp.design_corners, poses, sigmas=[0.064, 0.002, 0.002],
+                             stations_mm=pp.stations_mm, sensor_sigmas=[sensor_sigma, 0.03])
+
+
+def test_the_hampel_floor_holds_the_sensor_pose_sigma(rng):
+    pp = _stepped(rng)
+    assert not aggregate(pp).outliers[20, 0]  # 0.25 mm < 3 x hypot(0.064, 0.09) mm
+    blind = _stepped(np.random.default_rng(20261213), sensor_sigma=0.0)
+    assert blind.sensor_sigmas[:, 0].max() == 0 and aggregate(blind).outliers[20, 0]
+
+
+def test_an_angle_step_that_moves_no_corner_is_not_an_outlier(rng):
+    # 0.02 deg moves corners 7.5 mm from the reference by 0.003 mm: noise, though 10 x the fit's angle sigma
+    pp = _stepped(rng, step_mm=0.0, sensor_sigma=0.0)
+    assert not aggregate(pp).outliers.any()
+
+
+def test_hampel_still_finds_gross_errors_among_steps_and_angle_noise(rng):
+    pp = _stepped(rng)
+    poses = pp.poses.copy()
+    poses[30, 0, 0] += 2.0  # workpiece A 2 mm off (half the gap: a gross error)
+    poses[33, 1, 2] += 5.0  # workpiece B turned by 5 deg (its corners move 0.65 mm)
+    bad = PerceivedProfiles(pp.T_world_sensor, pp.design_corners, poses, sigmas=pp.sigmas, stations_mm=pp.stations_mm,
+                            sensor_sigmas=pp.sensor_sigmas)
+    out = aggregate(bad).outliers
+    assert out[30, 0] and out[33, 1] and out.sum() == 2
+
+
+@pytest.mark.parametrize("n", [3, 4, 5, 6, 8, 10])
+def test_short_runs_get_finite_orthonormal_frames_close_to_the_truth(rng, n):
+    from bimadapt.plan.perceived import subset
+
+    pp, truth = specimen_profiles("left-right", noise_mm=0.02, rng=rng)
+    agg = aggregate(subset(pp, slice(10, 10 + n)))
+    R = agg.T_world_gap[:, :3, :3]
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    assert _mean_geodesic(agg.T_world_gap, truth.T_world_gap[10:10 + n]) < 3.0
+
+
+def test_refitting_the_ends_calms_them_on_a_jittering_straight_joint(rng):
+    from bimadapt.plan.aggregate import TangentFitOptions
+
+    ends = np.r_[0:8, 43:51]
+    e = {}
+    for refit in (True, False):
+        errs = []
+        for _ in range(4):
+            pp, truth = _jittered("straight", rng)
+            agg = aggregate(pp, AggregateOptions(tangent_fit=TangentFitOptions(refit_ends=refit)))
+            errs.append(_mean_geodesic(agg.T_world_gap[ends], truth.T_world_gap[ends]))
+        e[refit] = np.mean(errs)
+    assert e[True] < 0.7 * e[False]
+
+
+def test_the_cached_savgol_operator_is_scipy_s_filter(rng):
+    from scipy.signal import savgol_filter
+
+    x = rng.normal(size=(37, 3))
+    np.testing.assert_allclose(smooth(x, SmoothingOptions("savgol", 9, 2)),
+                               savgol_filter(x, 9, 2, axis=0, mode="interp"), atol=1e-12)
+
+
+def test_orientation_steps_match_the_geodesic_angle_of_each_pair(rng):
+    from bimadapt.plan.aggregate import orientation_steps_deg
+
+    pp, _ = specimen_profiles("roll", noise_mm=0.05, rng=rng)
+    T = aggregate(pp).T_world_gap
+    ref = [geodesic_deg(T[i, :3, :3], T[i + 1, :3, :3]) for i in range(len(T) - 1)]
+    np.testing.assert_allclose(orientation_steps_deg(T), ref, atol=1e-9)

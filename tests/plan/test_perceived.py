@@ -92,3 +92,27 @@ def test_adapting_the_perception_stage_s_perceived_joint():
     # a 0.01 deg angle sigma about the sensor origin moves the corners' midpoint by ~507.5 mm * 0.01 deg
     assert pp.sigmas[0, 0, 0] == pytest.approx(np.hypot(0.01, 507.5 * np.radians(0.01)), rel=1e-3)
     assert pp.sigmas[0, 0, 2] == pytest.approx(0.01)
+
+
+def test_the_sensor_pose_sigma_reaches_the_planner_as_a_common_sigma():
+    from plan_helpers import PROCESS, fill_spec
+
+    from bimadapt.frames import frame_from_axes
+    from bimadapt.joint.perceive import perceived_joint
+    from bimadapt.model.scene import Bound, ConstructionTolerances, Joint
+    from bimadapt.plan.perceived import from_perceived_joint
+
+    joint = Joint("J", "J", "butt", "square", "A", "B", 4.0, 15.0,
+                  np.array([[-2.0, 0.0], [-2.0, -15.0], [2.0, 0.0], [2.0, -15.0]]), 100.0,
+                  frame_from_axes([0, 1, 0], [0, 0, 1], [1, 0, 0], [0, 0, 0]), fill_spec(), PROCESS,
+                  ConstructionTolerances(Bound(-1, 1), Bound(-5, 5), Bound(-5, 5)))
+    T = sensor_poses([0.0, 2.0, 4.0, 6.0])
+    cov = np.zeros((4, 2, 3, 3))
+    cov[:, :, 0, 0] = cov[:, :, 1, 1] = 0.01**2
+    status = np.ones((4, 2), bool)
+    pj = perceived_joint(joint, T, np.zeros((4, 2, 3)), cov, status, pose_sigma_mm=0.05)
+    pp = from_perceived_joint(pj)
+    # the fits keep their own sigmas; the sensor pose's 0.05 mm moves both workpieces together
+    np.testing.assert_allclose(pp.sigmas[:, :, 0], 0.01, rtol=1e-6)
+    np.testing.assert_allclose(pp.sensor_sigmas, 0.05, rtol=1e-3)
+    assert np.all(from_perceived_joint(perceived_joint(joint, T, np.zeros((4, 2, 3)), cov, status)).sensor_sigmas < 1e-9)

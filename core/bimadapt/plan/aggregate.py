@@ -4,10 +4,14 @@ Each profile gives each workpiece a fitted in-plane pose. Along the joint these 
 cleaned of outliers (a Hampel identifier, ref 81: window 7, 3 sigma), smoothed (moving average,
 central moving average or a quadratic Savitzky-Golay filter, ref 82, the seed's choice), and the
 profile geometry is recomputed from the filtered poses (eqs 4.1-4.14 via joint/profile.py, 4.29).
-A cubic not-a-knot spline through the gap centres (C2, ref 83) gives the path; its gradient g
-(4.30-4.32, or the spline's exact derivative) and the gap tangent t give the aggregated gap frames:
-n = g x t (4.33), third = n x g (4.34), R = [third, n, g] (4.35), T_gap = [R p; 0 1] (4.36).
-Because the centre spline is C2 and t is interpolated by a C2 spline too, the frames are C1 in s.
+The seed passes a cubic not-a-knot spline through the gap centres (C2, ref 83) and takes its
+gradient g (4.30-4.32); by default we take g from a local polynomial fit of the centres instead
+(TangentFitOptions: the window follows from the centres' noise and the station spacing, and the end
+stations get end-anchored fits chosen by their predicted error, not a spline's end extrapolation),
+and the path is the C2 quintic Hermite curve through that fit's values with its first and second
+derivatives. g and the gap tangent t give the aggregated gap frames: n = g x t (4.33),
+third = n x g (4.34), R = [third, n, g] (4.35), T_gap = [R p; 0 1] (4.36). The path is C2 and t
+is interpolated by a C2 spline, so the frames are C1 in s.
 
 Outlier removal and smoothing run on each workpiece's pose values, as in the seed, expressed as the
 position of the midpoint of its designed corners and its angle (a pose about the sensor origin
@@ -26,19 +30,19 @@ Example::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.signal import savgol_filter
+from scipy.interpolate import CubicSpline, PPoly
+from scipy.signal import savgol_coeffs, savgol_filter
 
-from ..frames import geodesic_deg
 from ..joint.profile import FLUSH, FillProfile, ProfileGeometry, profile_geometry
 from ..tolerance import TOL
 from .perceived import PerceivedProfiles, rot2_batch
 from .profile3d import profile_gap_poses
 
 SMOOTHERS = ("none", "moving", "central", "savgol")
-TANGENTS = ("spline", "differences")
+TANGENTS = ("fit", "spline", "differences")
 MAD_TO_SIGMA = 1.4826
 """Scale of the median absolute deviation to a normal sigma (Hampel identifier)."""
 
@@ -49,8 +53,15 @@ class HampelOptions:
 
     window: samples in the central moving window (odd; 7 = 3 either side, the seed's).
     n_sigma: threshold in robust standard deviations (1.4826 MAD); 3 is the seed's.
-    use_profile_sigma: the robust sigma is floored at each profile's own perception sigma, so that a
-        nearly noise-free series (MAD ~ 0) does not flag its rounding noise.
+    use_profile_sigma: the robust sigma is floored at each profile's own perception sigma (its fits'
+        and its sensor pose's, PerceivedProfiles.sigmas and sensor_sigmas), so that a nearly
+        noise-free series (MAD ~ 0) does not flag its rounding noise, and a series whose noise is
+        locally predictable does not flag its steps: a profiler's edge jumps by a point spacing
+        when the joint drifts across its laser points, and the robot's repeatability shifts whole
+        profiles (seen on the realistic specimens: 18 of 100 workpiece poses flagged on 'straight'
+        without the sensor pose's share, none of them a gross error). The angle's floor is at least
+        the angle that moves the designed corners by their position sigma (a 0.03 deg step is
+        no outlier for a workpiece whose corners lie 7.5 mm from its reference point).
     detrend: True (default, ours) measures each sample against a robust local line (Theil-Sen over
         the window, full windows also at the ends) instead of the window median, so that a joint that
         drifts or undulates (the left-right specimen moves ~0.7 mm per profile) is not read as
@@ -102,21 +113,77 @@ class SmoothingOptions:
 
 
 @dataclass(frozen=True)
+class TangentFitOptions:
+    """The path tangent g from a local polynomial fit of the gap centres (tangent 'fit', ours).
+
+    g at a station is the slope of the least-squares polynomial of degree ``polyorder`` through the
+    ``window`` centres around it; the end windows stay full, so the first and last stations take
+    the slope of the end window's polynomial (a local fit, not a spline's end condition). The
+    centres are those of the cleaned poses (outliers and flagged profiles replaced, not smoothed),
+    so the fit is the tangent's only smoother and its noise is known: sigma_g = sigma_c |c_W|, with
+    c_W the fit's slope weights and sigma_c the centres' noise across the path: the larger of what
+    perception reports (PerceivedProfiles.sigmas) and what the centres show.
+
+    Window (from the noise and the station spacing h, never from a data set's errors): the smallest
+    odd window whose predicted tangent noise is at most ``sigma_deg``, but never wider than keeps
+    the slope response to an undulation of ``min_wavelength_mm`` within ``max_gain_loss`` (the
+    bias bound). The centres show their noise in their fourth differences across the path (a smooth
+    path adds h^4 times its fourth derivative to them, white noise sqrt(70) sigma): this catches
+    what perception does not report, such as the robot's repeatability.
+
+    polyorder: 5 (default): the centre slope is then exact for a quintic, so a wide window costs
+        little bias: at h = 2 mm a 25-sample window keeps 98.9 % of a 50 mm wave's slope, where a
+        9-sample quadratic keeps 88 %. Degrees 2k and 2k+1 give the same centre slope.
+    sigma_deg: accepted 1-sigma tangent noise, deg; default 0.2 (our choice: a quarter of the
+        0.8 deg realistic target, far inside a nozzle's orientation tolerance).
+    min_wavelength_mm: the shortest undulation the path must follow; default 50 mm, the shorter
+        wave of the seed's specimens (eqs 4.44-4.51), which stand for as-built deviations.
+    max_gain_loss: largest relative loss of slope at that wavelength; default 0.01.
+    window: a fixed odd window (samples) instead of the rule; None (default) = the rule.
+    refit_ends: True (default) refits the end stations, where no centred window fits, by the least
+        predicted error (``refit_ends``); False keeps the end window's fit of degree polyorder.
+    """
+
+    polyorder: int = 5
+    sigma_deg: float = 0.2
+    min_wavelength_mm: float = 50.0
+    max_gain_loss: float = 0.01
+    window: int | None = None
+    refit_ends: bool = True
+
+    def __post_init__(self):
+        if self.polyorder < 1:
+            raise ValueError(f"tangent_fit.polyorder: expected >= 1, got {self.polyorder}")
+        if not self.sigma_deg > 0:
+            raise ValueError(f"tangent_fit.sigma_deg: expected > 0, got {self.sigma_deg}")
+        if not (self.min_wavelength_mm > 0 and 0 < self.max_gain_loss < 1):
+            raise ValueError("tangent_fit: need min_wavelength_mm > 0 and 0 < max_gain_loss < 1")
+        if self.window is not None and (self.window < 3 or self.window % 2 == 0):
+            raise ValueError(f"tangent_fit.window: expected an odd number >= 3, got {self.window}")
+
+
+@dataclass(frozen=True)
 class AggregateOptions:
     """Options of the aggregated level.
 
     hampel, smoothing: see their classes. fill: the upper fill profile and depth-to-width ratio
-    (eqs 4.8-4.9). tangent: 'spline' (default) takes g from the centre spline's exact derivative,
-    which makes the frames C1 in s; 'differences' applies eqs 4.30-4.32 to the spline's points at
-    the stations, as the seed does.
+    (eqs 4.8-4.9). tangent: how g is taken at the stations. 'fit' (default, ours): the slope of a
+    local polynomial fit of the centres (``tangent_fit``, TangentFitOptions); the path is then the C2
+    quintic Hermite curve through the fit's values with its first and second derivatives (one fit
+    for the gap centre, g and the curvature), so the frames are C1 in s. Widths, areas and t come
+    from the smoothed poses in every case. 'spline': the exact derivative of a cubic not-a-knot
+    spline through the smoothed centres (C1 frames as well, but its derivative amplifies the noise
+    the smoothing leaves and its not-a-knot ends extrapolate: up to 3-4 deg at the ends of the
+    left-right specimen). 'differences': eqs 4.30-4.32 on that spline's points, as the seed does.
     parallel_deg: largest angle between neighbouring scan planes for smoothing pose values.
     """
 
     hampel: HampelOptions = field(default_factory=HampelOptions)
     smoothing: SmoothingOptions = field(default_factory=SmoothingOptions)
     fill: FillProfile = FLUSH
-    tangent: str = "spline"
+    tangent: str = "fit"
     parallel_deg: float = 1.0
+    tangent_fit: TangentFitOptions = field(default_factory=TangentFitOptions)
 
     def __post_init__(self):
         if self.tangent not in TANGENTS:
@@ -263,7 +330,7 @@ def smooth(series, options: SmoothingOptions | None = None) -> np.ndarray:
         out = x.copy()
     elif o.method == "savgol":
         w = min(o.window, n if n % 2 else n - 1)
-        out = savgol_filter(x, w, o.polyorder, axis=0, mode="interp") if w > o.polyorder else x.copy()
+        out = _savgol_matrix(n, w, o.polyorder) @ x if w > o.polyorder else x.copy()
     else:
         c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
         i = np.arange(n)
@@ -274,6 +341,14 @@ def smooth(series, options: SmoothingOptions | None = None) -> np.ndarray:
             lo, hi = i - h, i + h + 1
         out = (c[hi] - c[lo]) / (hi - lo)[:, None]
     return out[:, 0] if one else out
+
+
+@lru_cache(maxsize=128)
+def _savgol_matrix(n: int, window: int, polyorder: int) -> np.ndarray:
+    """(n, n) the linear operator of scipy's savgol_filter (mode 'interp') on n samples."""
+    S = savgol_filter(np.eye(n), window, polyorder, axis=0, mode="interp")
+    S.flags.writeable = False
+    return S
 
 
 # ---------------------------------------------------------------------------------------------
@@ -294,6 +369,242 @@ def gradients(points) -> np.ndarray:
     g[0] = p[1] - p[0]  # 4.31
     g[-1] = p[-1] - p[-2]  # 4.32
     return g
+
+
+def local_fit_derivatives(stations, values, window: int, polyorder: int):
+    """First and second derivatives of ``values`` along ``stations`` from local polynomial fits.
+
+    stations : (n,) mm, increasing; values : (n, k). At each station, the least-squares polynomial
+    of degree ``polyorder`` through the ``window`` samples around it (clamped to full windows at the
+    ends, as scipy's savgol mode 'interp'; a short series uses all its samples, degree <= n - 2 so
+    that there is some smoothing, >= 1) gives the value and derivatives at that station.
+    Non-uniform stations are fitted as they are. Returns (d0, d1, d2), each (n, k): the fitted
+    values (mm) and their first and second derivatives (per mm, per mm^2).
+    """
+    s = np.asarray(stations, dtype=np.float64)
+    y = np.asarray(values, dtype=np.float64)
+    n = len(s)
+    if y.ndim != 2 or len(y) != n:
+        raise ValueError(f"values: expected ({n}, k), got shape {y.shape}")
+    w = min(int(window), n)
+    p = max(1, min(int(polyorder), w - 2))
+    if w < 2:
+        return np.zeros_like(y), np.zeros_like(y), np.zeros_like(y)
+    j0 = np.clip(np.arange(n) - w // 2, 0, n - w)
+    rows = j0[:, None] + np.arange(w)[None, :]  # (n, w)
+    scale = max(float(np.median(np.diff(s))), TOL.length_mm)
+    # a window of uniform steps has the same weights everywhere: cached operators; others are fitted
+    off = np.concatenate([[0], np.cumsum(np.abs(np.diff(s) - scale) > 1e-9 * max(1.0, scale))])
+    odd = off[rows[:, -1]] - off[rows[:, 0]] > 0  # (n,) windows with a step of another length
+    D = _fit_operators(n, w, p)
+    d0, d1, d2 = D[0] @ y, (D[1] @ y) / scale, (D[2] @ y) / scale**2
+    if odd.any():
+        r = rows[odd]
+        u = (s[r] - s[odd][:, None]) / scale  # about each station, in steps
+        coef = np.linalg.pinv(u[..., None] ** np.arange(p + 1))[:, :3] @ y[r]  # constant, linear, quadratic
+        d0[odd], d1[odd] = coef[:, 0], coef[:, 1] / scale
+        d2[odd] = 2.0 * coef[:, 2] / scale**2 if p >= 2 else 0.0
+    return d0, d1, d2
+
+
+@lru_cache(maxsize=128)
+def _fit_operators(n: int, window: int, polyorder: int) -> np.ndarray:
+    """(3, n, n) value, slope and curvature operators of local_fit_derivatives at unit spacing."""
+    s = np.arange(n, dtype=np.float64)
+    j0 = np.clip(np.arange(n) - window // 2, 0, n - window)
+    rows = j0[:, None] + np.arange(window)[None, :]
+    V = (s[rows] - s[:, None])[..., None] ** np.arange(polyorder + 1)
+    Pi = np.linalg.pinv(V)  # (n, p + 1, w)
+    D = np.zeros((3, n, n))
+    for k, f in ((0, 1.0), (1, 1.0), (2, 2.0)):
+        if k <= polyorder:
+            np.put_along_axis(D[k], rows, f * Pi[:, k], axis=1)
+    D.flags.writeable = False
+    return D
+
+
+def path_noise_mm(centres) -> float:
+    """Robust 1-sigma (mm) of the noise of centres (n, 3) across the path (the two directions normal
+    to the chord first -> last), from their fourth differences: noise gives sqrt(70) sigma per
+    direction, a smooth path h^4 times its fourth derivative. 0 with fewer than 9 centres."""
+    c = np.asarray(centres, dtype=np.float64)
+    if len(c) < 9:
+        return 0.0
+    chord = c[-1] - c[0]
+    L = np.linalg.norm(chord)
+    if not L > TOL.length_mm:
+        return 0.0
+    g = chord / L
+    a = np.eye(3)[int(np.argmin(np.abs(g)))]
+    u = np.cross(g, a)
+    u /= np.linalg.norm(u)
+    v = np.cross(g, u)
+    d4 = np.diff(c, 4, axis=0) @ np.column_stack([u, v])  # (n - 4, 2)
+    mad = np.median(np.abs(d4 - np.median(d4, axis=0)), axis=0)
+    return float(np.sqrt(np.sum((MAD_TO_SIGMA * mad) ** 2) / 70.0))
+
+
+@lru_cache(maxsize=64)
+def _fit_windows(polyorder: int, step_mm: float, min_wavelength_mm: float, max_gain_loss: float, n: int):
+    """Candidate (window, tangent noise per mm of centre noise in rad) pairs within the bias bound,
+    smallest window first, for a uniform step (the slope weights of a centred window)."""
+    w = 2 * np.pi / min_wavelength_mm
+    out = []
+    for W in range(max(3, polyorder + 2) | 1, max(n, 3) + 1, 2):
+        c = savgol_coeffs(W, polyorder, deriv=1, delta=step_mm, use="dot")
+        j = (np.arange(W) - W // 2) * step_mm
+        gain = float(np.sum(c * np.sin(w * j)) / w)
+        if out and abs(1.0 - gain) > max_gain_loss:
+            break
+        out.append((W, float(np.linalg.norm(c))))
+    return tuple(out)
+
+
+def tangent_window(stations, sigma_mm: float, options: TangentFitOptions | None = None) -> int:
+    """The tangent fit's window (odd, samples) at stations (n,) mm for a centre noise of ``sigma_mm``
+    (1-sigma across the path): see TangentFitOptions. Uses the median station step."""
+    o = options or TangentFitOptions()
+    s = np.asarray(stations, dtype=np.float64)
+    n = len(s)
+    if o.window is not None:
+        return min(o.window, n)
+    if n < 3:
+        return n
+    h = float(np.median(np.diff(s)))
+    cands = _fit_windows(o.polyorder, round(h, 6), float(o.min_wavelength_mm), float(o.max_gain_loss), n)
+    if not cands:
+        return n
+    target = np.radians(o.sigma_deg)
+    for W, gain in cands:
+        if sigma_mm * gain <= target:
+            return W
+    return cands[-1][0]
+
+
+def centre_sigma_mm(profiles: PerceivedProfiles) -> float:
+    """Median 1-sigma (mm) of the gap centre across the path that perception reports: the centre is
+    the mean of p1 (workpiece A) and p3 (B), so 0.5 sqrt(sA^2 + sB^2) in x and in z, combined."""
+    sg = profiles.sigmas[profiles.ok]
+    if not len(sg):
+        return 0.0
+    per = 0.5 * np.sqrt(np.sum(sg[:, :, 0] ** 2 + sg[:, :, 1] ** 2, axis=1))
+    return float(np.median(per))
+
+
+@lru_cache(maxsize=64)
+def _end_candidates(polyorder: int, step_mm: float, min_wavelength_mm: float, n_end: int, max_window: int):
+    """End-anchored fits for the first ``n_end`` stations of a uniform series: for each candidate
+    (degree q <= polyorder, window V), the slope weights' norm (rad per mm of noise) and the slope
+    loss |1 - G| at min_wavelength_mm at each station offset k < n_end. Returns (cands, noise
+    (m, n_end), loss (m, n_end), weights) with cands a tuple of (q, V) and weights[i] (3, n_end, V)
+    the value, slope and curvature weights of candidate i at each offset."""
+    w = 2 * np.pi / min_wavelength_mm
+    k = np.arange(n_end)
+    cands, noise, loss, weights = [], [], [], []
+    for q in range(1, polyorder + 1):
+        for V in range(max(q + 2, n_end), max_window + 1, 2):
+            u = np.arange(V) * step_mm
+            C = np.linalg.pinv(u[:, None] ** np.arange(q + 1))  # (q + 1, V) polynomial coefficients
+            u0 = k * step_mm
+            j = np.arange(q + 1)[:, None]
+            # value, slope and curvature weights at u0: derivatives of sum_j C[j] u^j
+            w0 = (u0[None, :] ** j).T @ C
+            c = (j[1:] * u0[None, :] ** (j[1:] - 1)).T @ C[1:]  # (n_end, V)
+            w2 = (j[2:] * (j[2:] - 1) * u0[None, :] ** np.maximum(j[2:] - 2, 0)).T @ C[2:] if q >= 2 else 0.0 * c
+            G = np.sum(c * np.exp(1j * w * (u[None, :] - u0[:, None])), axis=1) / (1j * w)
+            cands.append((q, V))
+            noise.append(np.linalg.norm(c, axis=1))
+            loss.append(np.abs(1.0 - G))
+            weights.append(np.stack([w0, c, w2]))  # (3, n_end, V)
+    return tuple(cands), np.array(noise), np.array(loss), tuple(weights)
+
+
+def _fits_at(s, y, fits):
+    """Value, slope and curvature at stations i of the degree-q least-squares fits of y[lo:hi], for
+    fits = [(i, lo, hi, q), ...], in one batch: unused rows and higher-degree columns are zero, which
+    leaves each least-squares (minimum-norm) solution that of its own window and degree."""
+    m = len(fits)
+    V = max(hi - lo for _, lo, hi, _ in fits)
+    p = max(q for *_, q in fits)
+    scale = max(float(np.median(np.diff(s))), TOL.length_mm)
+    M = np.zeros((m, V, p + 1))
+    Y = np.zeros((m, V, y.shape[1]))
+    for r, (i, lo, hi, q) in enumerate(fits):
+        u = (s[lo:hi] - s[i]) / scale
+        M[r, :hi - lo, :q + 1] = u[:, None] ** np.arange(q + 1)
+        Y[r, :hi - lo] = y[lo:hi]
+    coef = np.linalg.pinv(M)[:, :3] @ Y  # (m, 3, k)
+    d2 = 2.0 * coef[:, 2] / scale**2 if p >= 2 else np.zeros_like(coef[:, 0])
+    return coef[:, 0], coef[:, 1] / scale, d2
+
+
+def refit_ends(stations, values, fit, window: int, sigma_mm: float, options: TangentFitOptions | None = None):
+    """Refit the end stations, where no centred window fits, by the least predicted tangent error.
+
+    stations : (n,) mm; values : (n, k) centres; fit : (d0, d1, d2) from ``local_fit_derivatives``
+    with ``window`` (changed in place and returned). Each of the window // 2 stations at either end
+    (all but the middle one of a series shorter than the window) takes, among end-anchored fits of
+    degree 1..polyorder over up to 2 window + 1 samples, the one that minimises
+    (sigma_mm |c|)^2 + (A |1 - G|)^2: the slope noise, and the bias on an undulation of
+    min_wavelength_mm whose slope amplitude A is the largest slope deviation (from their mean
+    direction) of the centred fits. A joint that barely turns thus gets long, low-degree end fits;
+    a wavy one keeps a high-degree fit where its bias would dominate. Measured on the specimens
+    (``bimadapt bench``): the realistic straight joint's orientation error 0.64 -> 0.27 deg.
+    """
+    o = options or TangentFitOptions()
+    s = np.asarray(stations, dtype=np.float64)
+    y = np.asarray(values, dtype=np.float64)
+    d0, d1, d2 = fit
+    n = len(s)
+    half = min(window // 2, n // 2)  # a short series: every station but the middle one is an end
+    if half < 1 or n < 4:
+        return fit
+    inner = d1[half:n - half] if n - 2 * half >= 3 else d1
+    u = inner / np.linalg.norm(inner, axis=1, keepdims=True)
+    m = u.mean(axis=0)
+    m /= np.linalg.norm(m)
+    A = float(np.sqrt(np.max(np.sum((u - (u @ m)[:, None] * m) ** 2, axis=1))))
+    h = float(np.median(np.diff(s)))
+    steps_ok = np.abs(np.diff(s) - round(h, 6)) <= 1e-9 * max(1.0, h)
+    cands, noise, loss, weights = _end_candidates(o.polyorder, round(h, 6), float(o.min_wavelength_mm), half,
+                                                  min(n, 2 * window + 1))
+    if not cands:
+        return fit
+    best = np.argmin((sigma_mm * noise) ** 2 + (A * loss) ** 2, axis=0)  # (half,)
+    other = []  # end windows with a step of another length: fitted as they are
+    for k in range(half):
+        q, V = cands[best[k]]
+        W3 = weights[best[k]][:, k]  # (3, V) at the uniform step
+        if steps_ok[:V - 1].all():
+            d0[k], d1[k], d2[k] = W3 @ y[:V]
+        else:
+            other.append((k, 0, V, q))
+        if steps_ok[n - V:].all():
+            e0, e1, e2 = W3 @ y[::-1][:V]  # the far end, seen backwards
+            d0[n - 1 - k], d1[n - 1 - k], d2[n - 1 - k] = e0, -e1, e2
+        else:
+            other.append((n - 1 - k, n - V, n, q))
+    if other:
+        idx = [f[0] for f in other]
+        d0[idx], d1[idx], d2[idx] = _fits_at(s, y, other)
+    return d0, d1, d2
+
+
+def quintic_hermite(stations, values, d1, d2) -> PPoly:
+    """The C2 piecewise quintic through values (n, k) at stations (n,) with first and second
+    derivatives d1, d2 (n, k) there. Returns a scipy PPoly (call it with nu=1 for the derivative)."""
+    s = np.asarray(stations, dtype=np.float64)
+    y0, y1 = values[:-1], values[1:]
+    h = np.diff(s)[:, None]
+    a0, a1, a2 = y0, h * d1[:-1], 0.5 * h**2 * d2[:-1]
+    A = y1 - (a0 + a1 + a2)
+    B = h * d1[1:] - (a1 + 2.0 * a2)
+    C = h**2 * d2[1:] - 2.0 * a2
+    a3 = 10.0 * A - 4.0 * B + 0.5 * C
+    a4 = -15.0 * A + 7.0 * B - C
+    a5 = 6.0 * A - 3.0 * B + 0.5 * C
+    coef = np.stack([a5 / h**5, a4 / h**4, a3 / h**3, a2 / h**2, a1 / h, a0])  # highest power first
+    return PPoly(coef, s, extrapolate=True)
 
 
 def _unit(v):
@@ -328,8 +639,9 @@ class AggregatedJoint:
     geometry : ProfileGeometry of those corners (eqs 4.1-4.14, 4.29), world.
     T_gap_ind : (P, 4, 4) per-profile gap poses from the raw fits (eqs 4.17-4.18).
     T_world_gap : (P, 4, 4) aggregated gap frames (eqs 4.33-4.36) at the stations.
-    centre_spline, tangent_spline : scipy CubicSpline of the gap centres and of the gap tangent t
-    over s. tangent: how g was taken. notes : what the aggregation had to say (non-parallel planes).
+    centre_spline : the path through the gap centres over s: a C2 quintic Hermite PPoly (tangent
+    'fit') or a cubic not-a-knot CubicSpline. tangent_spline : CubicSpline of the gap tangent t.
+    tangent: how g was taken. notes : what the aggregation had to say (non-parallel planes).
     """
 
     stations_mm: np.ndarray
@@ -341,7 +653,7 @@ class AggregatedJoint:
     geometry: ProfileGeometry
     T_gap_ind: np.ndarray
     T_world_gap: np.ndarray
-    centre_spline: CubicSpline
+    centre_spline: CubicSpline | PPoly
     tangent_spline: CubicSpline
     tangent: str = "spline"
     notes: tuple[str, ...] = ()
@@ -398,22 +710,34 @@ def aggregate(profiles: PerceivedProfiles, options: AggregateOptions | None = No
     raw = profiles.poses
     outliers = np.zeros((P, 2), bool)
     poses = np.array(raw)
+    cleaned = np.array(raw)  # outliers and flagged profiles replaced, not smoothed (for the tangent fit)
+    # filter each workpiece's pose about its own designed corners' midpoint, not about the sensor
+    # origin 500 mm away, so that position and angle noise stay apart; both workpieces at once
+    refs = [profiles.design_corners[:, 2 * w:2 * w + 2].mean(axis=1) for w in range(2)]  # (P, 2) each
+    series = np.nan_to_num(np.hstack([np.column_stack([_moved(raw[:, w], refs[w]), raw[:, w, 2]]) for w in range(2)]))
+    if o.hampel.enabled:
+        floor = None
+        if o.hampel.use_profile_sigma:  # the fit's own sigma and the sensor pose's, which varies per profile
+            floor = profiles.sigmas.copy()  # (P, 2, 3)
+            floor[:, :, :2] = np.hypot(floor[:, :, :2], profiles.sensor_sigmas[:, None, :])
+            # an angle that moves the designed corners by less than their position sigma is noise
+            d = profiles.design_corners
+            lever = 0.5 * np.linalg.norm(np.stack([d[:, 1] - d[:, 0], d[:, 3] - d[:, 2]], 1), axis=2)  # (P, 2)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ang = np.degrees(np.hypot(floor[:, :, 0], floor[:, :, 1]) / lever)
+            floor[:, :, 2] = np.fmax(floor[:, :, 2], np.where(lever > TOL.length_mm, ang, 0.0))
+            floor = floor.reshape(P, 6)
+        if o.hampel.detrend:
+            flags = hampel_detrended(s, series, o.hampel.window, o.hampel.n_sigma, floor, ok, o.hampel.sigma_window)
+        else:
+            flags = hampel(series, o.hampel.window, o.hampel.n_sigma, floor, ok)
+        outliers = flags.reshape(P, 2, 3).any(axis=2)
     for w in range(2):
-        # filter each workpiece's pose about its own designed corners' midpoint, not about the
-        # sensor origin 500 mm away, so that position and angle noise stay apart
-        ref = profiles.design_corners[:, 2 * w:2 * w + 2].mean(axis=1)  # (P, 2)
-        series = np.column_stack([_moved(raw[:, w], ref), raw[:, w, 2]])
-        if o.hampel.enabled:
-            floor = profiles.sigmas[:, w] if o.hampel.use_profile_sigma else None
-            if o.hampel.detrend:
-                flags = hampel_detrended(s, np.nan_to_num(series), o.hampel.window, o.hampel.n_sigma, floor, ok,
-                                         o.hampel.sigma_window)
-            else:
-                flags = hampel(np.nan_to_num(series), o.hampel.window, o.hampel.n_sigma, floor, ok)
-            outliers[:, w] = flags.any(axis=1)
         keep = ok & ~outliers[:, w]
-        f = smooth(fill_by_interpolation(s, np.nan_to_num(series), keep), o.smoothing)
-        poses[:, w] = _unmoved(f[:, :2], f[:, 2], ref)
+        c = fill_by_interpolation(s, series[:, 3 * w:3 * w + 3], keep)
+        f = smooth(c, o.smoothing)
+        poses[:, w] = _unmoved(f[:, :2], f[:, 2], refs[w])
+        cleaned[:, w] = _unmoved(c[:, :2], c[:, 2], refs[w])
     filled = ~ok | outliers.any(axis=1)
     corners = profiles.corners_world(poses)
     geo = profile_geometry(corners, sense_normal=normals, profile=o.fill)  # 4.1-4.14, 4.29
@@ -423,15 +747,29 @@ def aggregate(profiles: PerceivedProfiles, options: AggregateOptions | None = No
     centres, t = geo.centre, geo.t_hat
     if not np.all(np.isfinite(centres)) or not np.all(np.isfinite(t)):
         raise ValueError("profiles: degenerate recomputed gap opening (zero width) in a usable profile")
-    c_spl = CubicSpline(s, centres, bc_type="not-a-knot")
     t_spl = CubicSpline(s, t, bc_type="not-a-knot")
-    g = c_spl(s, 1) if o.tangent == "spline" else gradients(c_spl(s))  # 4.30-4.32
-    T = aggregated_frames(c_spl(s), g, t)
+    if o.tangent == "fit" and P >= 3:
+        cc = profiles.corners_world(cleaned)
+        clean_centres = 0.5 * (cc[:, 0] + cc[:, 2])  # 4.6
+        # the larger of the noise perception reports and the noise the centres show
+        sigma = max(centre_sigma_mm(profiles), path_noise_mm(clean_centres[ok]))
+        W = tangent_window(s, sigma, o.tangent_fit)
+        fit = local_fit_derivatives(s, clean_centres, W, o.tangent_fit.polyorder)
+        if o.tangent_fit.refit_ends:
+            fit = refit_ends(s, clean_centres, fit, W, sigma, o.tangent_fit)
+        centres, d1, d2 = fit
+        c_spl = quintic_hermite(s, centres, d1, d2)
+        g = d1
+    else:
+        c_spl = CubicSpline(s, centres, bc_type="not-a-knot")
+        g = gradients(c_spl(s)) if o.tangent == "differences" else c_spl(s, 1)  # 4.30-4.32
+    T = aggregated_frames(centres, g, t)
     return AggregatedJoint(s.copy(), raw.copy(), poses, outliers, filled, corners, geo, T_ind, T, c_spl, t_spl,
                            o.tangent, tuple(notes))
 
 
 def orientation_steps_deg(T_world_gap) -> np.ndarray:
     """(N-1,) geodesic angles (deg) between consecutive frames of (N, 4, 4) poses."""
-    T = np.asarray(T_world_gap, dtype=np.float64)
-    return np.array([geodesic_deg(T[i, :3, :3], T[i + 1, :3, :3]) for i in range(len(T) - 1)])
+    R = np.asarray(T_world_gap, dtype=np.float64)[:, :3, :3]
+    c = (np.einsum("nij,nij->n", R[:-1], R[1:]) - 1.0) / 2.0  # trace(Ra^T Rb) = sum of Ra * Rb
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))

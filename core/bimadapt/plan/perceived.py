@@ -83,6 +83,9 @@ class PerceivedProfiles:
     stations_mm : (P,) float64, mm along the joint, increasing; default the cumulative distance
         between consecutive sensor origins.
     joint_id : the joint's id (GlobalId / prim path).
+    sensor_sigmas : (P, 2) float64, 1-sigma (x, z mm) by which the sensor pose's uncertainty moves
+        both workpieces of a profile together (the robot's repeatability and calibration); a (2,)
+        array is broadcast; default zeros. The Hampel identifier's floor includes it.
     """
 
     T_world_sensor: np.ndarray
@@ -93,6 +96,7 @@ class PerceivedProfiles:
     stations_mm: np.ndarray | None = None
     reasons: tuple[str, ...] | None = None
     joint_id: str = ""
+    sensor_sigmas: np.ndarray | None = None
 
     def __post_init__(self):
         T = np.asarray(self.T_world_sensor, dtype=np.float64)
@@ -128,6 +132,13 @@ class PerceivedProfiles:
             raise ValueError(f"sigmas: expected (3,), (2, 3) or ({P}, 2, 3), got shape {sig.shape}") from None
         if np.any(sig < 0):
             raise ValueError("sigmas: must be >= 0")
+        ss = np.zeros((P, 2)) if self.sensor_sigmas is None else np.asarray(self.sensor_sigmas, dtype=np.float64)
+        try:
+            ss = np.broadcast_to(ss, (P, 2)).copy()
+        except ValueError:
+            raise ValueError(f"sensor_sigmas: expected (2,) or ({P}, 2), got shape {ss.shape}") from None
+        if not np.all(np.isfinite(ss)) or np.any(ss < 0):
+            raise ValueError("sensor_sigmas: must be finite and >= 0")
         if self.stations_mm is None:
             steps = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
             s = np.concatenate([[0.0], np.cumsum(steps)])
@@ -142,7 +153,7 @@ class PerceivedProfiles:
             raise ValueError(f"reasons: expected {P} entries, got {len(reasons)}")
         reasons = tuple(r if ok_i or r else "perception: no valid fit" for r, ok_i in zip(reasons, ok))
         for name, value in (("T_world_sensor", T), ("design_corners", d), ("poses", poses), ("ok", ok),
-                            ("sigmas", sig), ("stations_mm", s), ("reasons", reasons)):
+                            ("sigmas", sig), ("stations_mm", s), ("reasons", reasons), ("sensor_sigmas", ss)):
             object.__setattr__(self, name, value)
 
     @property
@@ -211,6 +222,7 @@ def subset(profiles: PerceivedProfiles, index) -> PerceivedProfiles:
     return PerceivedProfiles(
         profiles.T_world_sensor[idx], profiles.design_corners[idx], profiles.poses[idx], profiles.ok[idx],
         profiles.sigmas[idx], profiles.stations_mm[idx], tuple(profiles.reasons[i] for i in idx), profiles.joint_id,
+        profiles.sensor_sigmas[idx],
     )
 
 
@@ -220,7 +232,9 @@ def from_perceived_joint(pj, flag_uncertain: bool = False) -> PerceivedProfiles:
     ok is the perception's own ``ok`` (fitted and no gross mismatch); with ``flag_uncertain`` a
     profile whose uncertainty exceeds the process tolerances is flagged too (then bridged only when
     its neighbours allow). The sigmas are the fits' covariances propagated to the midpoint of each
-    workpiece's designed corners (unknown covariances give 0).
+    workpiece's designed corners (unknown covariances give 0); the sensor sigmas are the part of the
+    gap centre's lateral and depth sigmas that the fits do not explain (the sensor pose's
+    uncertainty, which moves both workpieces of a profile together).
     """
     from ..joint.perceive import UNCERTAIN
 
@@ -242,6 +256,13 @@ def from_perceived_joint(pj, flag_uncertain: bool = False) -> PerceivedProfiles:
         J[:, :2, 2] = dq  # d(ref position)/d(theta in deg)
         C = np.einsum("pij,pjk,plk->pil", J, cov[:, w], J)
         sig[:, w] = np.sqrt(np.clip(np.nan_to_num(np.diagonal(C, axis1=1, axis2=2)), 0.0, None))
+    # the sensor pose's uncertainty moves both workpieces together: what the gap centre's lateral
+    # and depth sigmas hold beyond the two fits' share
+    common = np.zeros((P, 2))
+    for k, total in ((0, getattr(pj, "sigma_lateral_mm", None)), (1, getattr(pj, "sigma_depth_mm", None))):
+        if total is not None:
+            fit_part = 0.25 * (sig[:, 0, k] ** 2 + sig[:, 1, k] ** 2)
+            common[:, k] = np.sqrt(np.clip(np.nan_to_num(np.asarray(total, dtype=np.float64)) ** 2 - fit_part, 0.0, None))
     reasons = tuple("" if o else (m or "perception: flagged") for o, m in zip(ok, pj.messages))
     return PerceivedProfiles(pj.poses, d, fits, ok=ok, sigmas=sig, stations_mm=pj.stations_mm, reasons=reasons,
-                             joint_id=pj.joint_id)
+                             joint_id=pj.joint_id, sensor_sigmas=common)

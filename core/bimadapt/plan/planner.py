@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -33,7 +33,6 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import MetadataError
-from ..frames import geodesic_deg
 from ..joint.profile import FillProfile
 from ..model.scene import FillSpec, ProcessTolerances
 from .aggregate import AggregateOptions, aggregate, orientation_steps_deg
@@ -276,8 +275,7 @@ class JointFillingPlanner:
         o = self.options
         P = profiles.n
         fill_profile = FillProfile(fill.profile, fill.depth_to_width)
-        agg_opts = AggregateOptions(o.aggregate.hampel, o.aggregate.smoothing, fill_profile, o.aggregate.tangent,
-                                    o.aggregate.parallel_deg)
+        agg_opts = replace(o.aggregate, fill=fill_profile)
         pos_tol = o.bridge.position_tol_mm
         ori_tol = o.bridge.orientation_tol_deg
         if pos_tol is None:
@@ -438,4 +436,6 @@ def plan_joint(profiles: PerceivedProfiles, joint, **kwargs) -> FillPlan:
 
 def geodesic_errors_deg(T_a, T_b) -> np.ndarray:
     """(N,) geodesic angles (deg) between the rotations of two (N, 4, 4) pose arrays."""
-    return np.array([geodesic_deg(a[:3, :3], b[:3, :3]) for a, b in zip(T_a, T_b)])
+    Ra, Rb = np.asarray(T_a, dtype=np.float64)[:, :3, :3], np.asarray(T_b, dtype=np.float64)[:, :3, :3]
+    c = (np.einsum("nij,nij->n", Ra, Rb) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import euler_xyz_to_matrix, invert, make_pose
+from ..frames import euler_xyz_to_matrix, make_pose
 
 _REACH = 50.0
 """Length of the modelled top surfaces, in nozzle widths (far beyond any face)."""
@@ -70,8 +70,7 @@ def section_corners(T_world_gap, corners_world) -> np.ndarray:
     c = np.asarray(corners_world, dtype=np.float64)
     if Tg.ndim != 3 or c.shape != (len(Tg), 4, 3):
         raise ValueError(f"corners_world: expected ({len(Tg)}, 4, 3), got shape {c.shape}")
-    local = np.einsum("nij,nkj->nki", np.array([invert(T) for T in Tg])[:, :3, :3], c) + np.array(
-        [invert(T)[:3, 3] for T in Tg])[:, None, :]
+    local = np.einsum("nji,nkj->nki", Tg[:, :3, :3], c - Tg[:, None, :3, 3])  # R^T (c - p)
     return local[..., :2]
 
 
@@ -123,24 +122,30 @@ class Clearance:
         return np.fmax(self.gap_a, self.gap_b)
 
 
-def _side_heights(corner, u, e, nu, h, half):
-    """Heights above the face of the ends of a top surface's part within the face span.
+def _side_heights(corner, u, cos, sin, half):
+    """Heights above the face (at height 0) of the ends of a top surface's part within the face span.
 
-    corner, u : (..., 2); e, nu : (..., 2) face direction and normal; h : (...) face height; half :
-    scalar. Returns (lo, hi, covered): min and max of (nu . q - h), covered = part non-empty.
+    corner, u : (..., 2) the top's corner and direction; cos, sin : (...) of the face's roll (face
+    direction e = (cos, sin), normal nu = (-sin, cos)); half : scalar. Returns (lo, hi, covered):
+    min and max of nu . q over that part, covered = part non-empty.
     """
-    xi0 = np.sum(e * corner, -1)
-    dxi = np.sum(e * u, -1)
+    cx, cy, ux, uy = corner[..., 0], corner[..., 1], u[..., 0], u[..., 1]
+    xi0 = cos * cx + sin * cy
+    dxi = cos * ux + sin * uy
     L = _REACH * 2 * half
+    inside = np.abs(xi0) <= half
     with np.errstate(divide="ignore", invalid="ignore"):
         la = (-half - xi0) / dxi
         lb = (half - xi0) / dxi
-    lmin = np.where(np.abs(dxi) > 1e-12, np.minimum(la, lb), np.where(np.abs(xi0) <= half, 0.0, np.inf))
-    lmax = np.where(np.abs(dxi) > 1e-12, np.maximum(la, lb), np.where(np.abs(xi0) <= half, L, -np.inf))
+    moving = np.abs(dxi) > 1e-12
+    lmin = np.where(moving, np.minimum(la, lb), np.where(inside, 0.0, np.inf))
+    lmax = np.where(moving, np.maximum(la, lb), np.where(inside, L, -np.inf))
     l0, l1 = np.maximum(lmin, 0.0), np.minimum(lmax, L)
     covered = l1 >= l0
-    y0 = np.sum(nu * corner, -1) + np.sum(nu * u, -1) * np.where(covered, l0, 0.0) - h
-    y1 = np.sum(nu * corner, -1) + np.sum(nu * u, -1) * np.where(covered, l1, 0.0) - h
+    base = cos * cy - sin * cx  # nu . corner
+    slope = cos * uy - sin * ux  # nu . u
+    y0 = base + slope * np.where(covered, l0, 0.0)
+    y1 = base + slope * np.where(covered, l1, 0.0)
     return np.minimum(y0, y1), np.maximum(y0, y1), covered
 
 
@@ -163,17 +168,15 @@ def nozzle_clearance(sec, nozzle_width_mm: float, roll_deg=0.0, height_mm=None) 
     return _clearance(sec, 0.5 * nozzle_width_mm, phi, height_mm)
 
 
-def _clearance(sec, half, phi, height_mm):
-    # phi : (N,) rad, or (N, G) for a grid of rolls per waypoint
+def _clearance(sec, half, phi, height_mm, tops=None):
+    # phi : (N,) rad, or (N, G) for a grid of rolls per waypoint; tops: top_directions(sec) if known
     grid = phi.ndim == 2
-    e = np.stack([np.cos(phi), np.sin(phi)], -1)
-    nu = np.stack([-np.sin(phi), np.cos(phi)], -1)
-    uA, uB = top_directions(sec)
+    cos, sin = np.cos(phi), np.sin(phi)
+    uA, uB = tops if tops is not None else top_directions(sec)
     ex = (lambda a: a[:, None, :]) if grid else (lambda a: a)
     p1, p3, uA, uB = ex(sec[:, 0]), ex(sec[:, 2]), ex(uA), ex(uB)
-    zero = np.zeros(phi.shape)
-    _, hiA, covA = _side_heights(p1, uA, e, nu, zero, half)
-    _, hiB, covB = _side_heights(p3, uB, e, nu, zero, half)
+    _, hiA, covA = _side_heights(p1, uA, cos, sin, half)
+    _, hiB, covB = _side_heights(p3, uB, cos, sin, half)
     top = np.fmax(np.where(covA, hiA, -np.inf), np.where(covB, hiB, -np.inf))
     if height_mm is None:
         h = np.maximum(top, 0.0)
@@ -222,35 +225,46 @@ def correct_nozzle_contact(T_world_gap, corners_world, nozzle_width_mm: float, m
     if not half > 0:
         raise ValueError(f"nozzle_width_mm: expected > 0, got {nozzle_width_mm}")
     N = len(sec)
-    before = _clearance(sec, half, np.zeros(N), None)
-    commanded = _clearance(sec, half, np.zeros(N), np.zeros(N))
+    tops = top_directions(sec)
+    before = _clearance(sec, half, np.zeros(N), None, tops)
+    commanded = _clearance(sec, half, np.zeros(N), np.zeros(N), tops)
     covered = np.isfinite(before.gap_a) & np.isfinite(before.gap_b)
+
+    # only a waypoint that seeps at the seed's pose can improve (seepage >= 0): search those alone
+    todo = np.flatnonzero(covered & (np.nan_to_num(before.seepage) > 1e-9))
+    sub, sub_tops = sec[todo], (tops[0][todo], tops[1][todo])
 
     def search(centre, span, step):
         grid = centre[:, None] + np.arange(-span, span + step / 2, step)[None, :]
         grid = np.clip(grid, -max_roll_deg, max_roll_deg)
-        c = _clearance(sec, half, np.radians(grid), None)
+        c = _clearance(sub, half, np.radians(grid), None, sub_tops)
         seep = np.where(np.isfinite(c.seepage), c.seepage, np.inf)
         # least seepage, then the smallest roll among equals
         score = np.round(seep / 1e-9) * 1e-9 + 1e-12 * np.abs(grid)
-        return grid[np.arange(N), np.argmin(score, axis=1)]
+        return grid[np.arange(len(todo)), np.argmin(score, axis=1)]
 
-    phi = search(np.zeros(N), max_roll_deg, 0.5)
-    phi = search(phi, 0.5, 0.02)
-    phi = search(phi, 0.02, resolution_deg)
-    after = _clearance(sec, half, np.radians(phi), None)
+    phi = np.zeros(N)
+    if len(todo):
+        p = search(np.zeros(len(todo)), max_roll_deg, 0.5)
+        p = search(p, 0.5, 0.02)
+        phi[todo] = search(p, 0.02, resolution_deg)
+    after = _clearance(sec, half, np.radians(phi), None, tops)
     improves = covered & (after.seepage < before.seepage - 1e-9)
     phi = np.where(improves, phi, 0.0)
-    after = _clearance(sec, half, np.radians(phi), None)
-    h = np.where(covered, _rest_height(sec, half, np.radians(phi)), 0.0)
-    Tc = np.empty_like(Tg)
-    for i in range(N):
-        Tc[i] = Tg[i] @ make_pose(euler_xyz_to_matrix(0.0, 0.0, phi[i])) @ make_pose(t=[0.0, h[i], 0.0])
+    after = _clearance(sec, half, np.radians(phi), None, tops)
+    h = np.where(covered, _rest_height(sec, half, np.radians(phi), tops), 0.0)
+    # T_gap Rz(phi) Trans(0, h, 0): roll about g, then lift along the rolled tool axis
+    c, s = np.cos(np.radians(phi)), np.sin(np.radians(phi))
+    M = np.zeros((N, 4, 4))
+    M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1] = c, -s, s, c
+    M[:, 2, 2] = M[:, 3, 3] = 1.0
+    M[:, 0, 3], M[:, 1, 3] = -s * h, c * h
+    Tc = Tg @ M
     return NozzleContact(phi, h, Tc, rise_deg(sec), before.seepage, after.seepage,
                          np.maximum(commanded.interference, 0.0), covered)
 
 
-def _rest_height(sec, half, phi):
+def _rest_height(sec, half, phi, tops=None):
     """(N,) face height at which a face of roll ``phi`` rests on the surfaces (>= 0)."""
-    c = _clearance(sec, half, phi, np.zeros(len(sec)))
+    c = _clearance(sec, half, phi, np.zeros(len(sec)), tops)
     return np.maximum(c.interference, 0.0)
