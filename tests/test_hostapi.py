@@ -4,13 +4,14 @@ import csv
 import io
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from bimadapt import hostapi as H
 
-from conftest import ROOT
+ROOT = Path(__file__).resolve().parents[1]
 
 MODEL = ROOT / "ifc_samples" / "specimen_butt_joint.ifc"
 
