@@ -329,7 +329,8 @@ def refusals_of(perceived: PerceivedJoint, fill_plan, joint: Joint, min_coverage
 
 def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool = False, created: str | None = None,
           options: PerceptionOptions = PerceptionOptions(), progress=None, T_site_robot=None,
-          robot_sigma_mm: float | None = None, robot_sigma_deg: float | None = None) -> AdaptResult:
+          robot_sigma_mm: float | None = None, robot_sigma_deg: float | None = None,
+          reproducible: bool = False) -> AdaptResult:
     """Model, joint and scan -> perceived joint, adapted plan, and into ``out_dir``: joint.csv,
     plan.json, plan.csv, plan_frames.json (COMPAS), the result model (the input's format), result.3dm,
     report.html and, unless refused (or ``force``), the KRL pair.
@@ -337,6 +338,11 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
     T_site_robot : (4, 4) the robot's pose estimate in the site model (default identity: the scan's
     frame is the site's); it and its 1-sigma (default: the joint's expected robot uncertainty) are
     recorded with the results written into the models.
+
+    reproducible : the same inputs give byte-identical files (for the batch, bimadapt.batch): no
+    wall-clock value in them (plan.json without timings_s, report.html without its timings row,
+    result.3dm with ``created`` as its revision time), the model and scan named by file name, not
+    path. Needs ``created``. The timings are still returned in AdaptResult.seconds.
     """
     import datetime
     import json
@@ -351,6 +357,8 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
     from .plan.planner import write_joint_table
     from .sense.scanfile import read_scan
 
+    if reproducible and not created:
+        raise ValueError("created: reproducible outputs need a fixed created time")
     t = {}
     t0 = time.perf_counter()
     scene = load_model(model_path)
@@ -376,13 +384,14 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
         "max_deviation_mm": float(np.nanmax(pj.deviation_mm[pj.ok])) if pj.ok.any() else None,
     }
     out = Path(out_dir)
+    model_name = Path(model_path).name if reproducible else str(model_path)
     created = created or datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
     files = {"joint.csv": write_joint_table(fp, out / "joint.csv"),
              "plan.csv": write_plan_csv(fp, out / "plan.csv"),
              "plan_frames.json": write_compas_frames(fp, out / "plan_frames.json")}
     if not refusals or force:
         if not fp.refused:
-            files["krl"] = write_krl(fp, cell, out, model=str(model_path), created=created)
+            files["krl"] = write_krl(fp, cell, out, model=model_name, created=created)
     # the results written back into a new model (never the input), matching its format, and .3dm
     from .execute.rhino import write_3dm
     from .execute.writeback import write_ifc_result, write_usd_result
@@ -394,19 +403,21 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
         files["model"] = write_ifc_result(model_path, out / f"{stem}.result.ifc", scene, joint, pj, fp, **robot)
     else:
         files["model"] = write_usd_result(model_path, out / f"{stem}.result.usda", scene, joint, pj, fp, **robot)
-    files["result.3dm"] = write_3dm(scene, joint, pj, fp, out / "result.3dm", **robot)
+    files["result.3dm"] = write_3dm(scene, joint, pj, fp, out / "result.3dm", **robot,
+                                    **({"created": created} if reproducible else {}))
     from .report import write_report
 
-    write_report(out / "report.html", model=str(model_path), joint=joint, scan=scan, perceived=pj, fill_plan=fp,
-                 refusals=refusals, quality=quality, timings=t)
+    write_report(out / "report.html", model=model_name, joint=joint, scan=scan, perceived=pj, fill_plan=fp,
+                 refusals=refusals, quality=quality, timings=None if reproducible else t)
     files["report.html"] = out / "report.html"
     summary = {
         "format": "bimadapt-plan", "version": 1, "bimadapt": __version__, "created": created,
-        "model": str(model_path), "joint": joint.id, "scan": str(scan_path), "work_type": joint.fill.work_type,
+        "model": model_name, "joint": joint.id, "scan": Path(scan_path).name if reproducible else str(scan_path),
+        "work_type": joint.fill.work_type,
         "profiles": pj.n_profiles, "profiles_usable": int(pj.ok.sum()), "waypoints_planned": int(ok.sum()),
         "length_mm": fp.length_mm, "volume_mm3": fp.volume_mm3, "mass_g": fp.mass_g, "duration_s": fp.duration_s,
         "refused": bool(refusals), "refusals": refusals, "forced": bool(force and refusals),
-        "quality": quality, "timings_s": t,
+        "quality": quality, **({} if reproducible else {"timings_s": t}),
         "waypoints": [{"s_mm": r["s_mm"], "x_mm": r["x_mm"], "y_mm": r["y_mm"], "z_mm": r["z_mm"],
                        "speed_mm_s": r["speed_mm_s"], "area_mm2": r["area_mm2"], "ok": r["ok"], "reason": r["reason"]}
                       for r in fp.table_rows()],

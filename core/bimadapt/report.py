@@ -196,8 +196,11 @@ def _sections_figure(scan, perceived, picks):
     return uri
 
 
-def write_report(out_html, *, model: str, joint, scan, perceived, fill_plan, refusals, quality, timings: dict) -> None:
-    """One self-contained HTML file (PNG plots embedded) that a designer reads at a glance."""
+def write_report(out_html, *, model: str, joint, scan, perceived, fill_plan, refusals, quality, timings: dict | None) -> None:
+    """One self-contained HTML file (PNG plots embedded) that a designer reads at a glance.
+
+    timings : {stage: seconds}; None leaves the timings row out (a reproducible report).
+    """
     import html
 
     from . import __version__
@@ -218,9 +221,10 @@ def write_report(out_html, *, model: str, joint, scan, perceived, fill_plan, ref
                                      f"NOT met at {quality.get('profiles_beyond_construction_tolerances')} profile(s) "
                                      "(a quality verdict: the plan adapts to it)")),
         ("verdict", verdict + ("".join(f"<br>- {html.escape(r)}" for r in refusals))),
-        ("timings", ", ".join(f"{k.replace('_s', '')} {v:.2f} s" for k, v in timings.items())
-         + f"; modelling {1000 * np.nanmedian(perceived.seconds):.2f} ms per profile (median)"),
     ]
+    if timings is not None:
+        rows.append(("timings", ", ".join(f"{k.replace('_s', '')} {v:.2f} s" for k, v in timings.items())
+                     + f"; modelling {1000 * np.nanmedian(perceived.seconds):.2f} ms per profile (median)"))
     table = "\n".join(f"<tr><th>{html.escape(k)}</th><td>{v if k == 'verdict' else html.escape(str(v))}</td></tr>"
                       for k, v in rows)
     colour = "#b00020" if refusals else "#1b7f3b"

@@ -66,11 +66,15 @@ def _mesh(r, v, tri):
 
 
 def write_3dm(scene: Scene, joint: Joint, perceived, plan, path, T_site_robot=None, robot_sigma_mm: float | None = None,
-              robot_sigma_deg: float | None = None, options: RhinoOptions = RhinoOptions()) -> Path:
+              robot_sigma_deg: float | None = None, options: RhinoOptions = RhinoOptions(),
+              created: str | None = None) -> Path:
     """Write the .3dm result (see the module docstring) to ``path``; returns the path.
 
     perceived : PerceivedJoint and plan : FillPlan, in the robot's frame; T_site_robot : (4, 4) mm
     (default identity) with 1-sigma robot_sigma_mm / _deg (default: the joint's robot uncertainty).
+    created : an ISO 8601 time; when given the file is reproducible (same inputs, same bytes): the
+    layers get uuid5 ids, the file's revision history holds this time instead of the clock, and the
+    file does not record the (temporary) name it was written to. Needs options.version 8.
     """
     import rhino3dm as r
 
@@ -83,6 +87,8 @@ def write_3dm(scene: Scene, joint: Joint, perceived, plan, path, T_site_robot=No
     for name, color in LAYERS.items():
         L = r.Layer()
         L.Name, L.Color = name, color
+        if created is not None:
+            L.Id = str(uuid.uuid5(ns, f"layer:{name}"))
         layer[name] = model.Layers.Add(L)
 
     def attrs(layer_name, name, strings, key, color=None):
@@ -131,10 +137,76 @@ def write_3dm(scene: Scene, joint: Joint, perceived, plan, path, T_site_robot=No
             model.Objects.AddLine(o, r.Point3d(*map(float, e)),
                                   attrs("Toolpath", f"W_{int(tp.index[j]):04d} {ax}", strings,
                                         f"triad:{int(tp.index[j])}:{ax}", AXIS_COLORS[ax]))
+    if created is not None:
+        import base64
+
+        from ..atomic import write_bytes
+
+        if options.version != 8:
+            raise ValueError(f"options.version: a reproducible .3dm (created given) is version 8, not {options.version}")
+        # the in-memory archive (version 8) records no file name; the clock's times are replaced
+        return write_bytes(path, _with_revision_time(base64.b64decode(model.Encode()), created, path))
     with atomic_path(path, suffix=".3dm") as tmp:
         if not model.Write(str(tmp), options.version):
             raise ModelFileError(f"{path}: rhino3dm could not write the file")
     return Path(path)
+
+
+_TCODE_PROPERTIES_TABLE = 0x10000014
+_TCODE_REVISIONHISTORY = 0x20008021
+_TCODE_SHORT = 0x80000000
+
+
+def _with_revision_time(data: bytes, created: str, path) -> bytes:
+    """``data`` (a version 8 .3dm) with the revision history's create and last-edit times set to
+    ``created`` (ISO 8601, UTC when naive) and its chunk CRC recomputed.
+
+    openNURBS chunks: uint32 typecode, int64 length, content; a typecode with bit 0x8000 ends its
+    content in a CRC-32 of the rest. The revision history: a version byte, then (string, 8 int32 of
+    a C struct tm) for creation and for last edit, then the revision count.
+    """
+    import datetime
+    import struct
+    import zlib
+
+    t = datetime.datetime.fromisoformat(created.replace("Z", "+00:00"))
+    if t.tzinfo is not None:
+        t = t.astimezone(datetime.timezone.utc)
+    tm = t.timetuple()
+    ctm = struct.pack("<8i", tm.tm_sec, tm.tm_min, tm.tm_hour, tm.tm_mday, tm.tm_mon - 1, tm.tm_year - 1900,
+                      (tm.tm_wday + 1) % 7, tm.tm_yday - 1)
+    if data[:24] != b"3D Geometry File Format " or data[24:32].strip() != b"80":
+        raise ModelFileError(f"{path}: rhino3dm's in-memory archive is not a version 8 .3dm")
+    buf = bytearray(data)
+
+    def chunks(start, end):
+        i = start
+        while i + 12 <= end:
+            code, n = struct.unpack_from("<Iq", buf, i)
+            n = 0 if code & _TCODE_SHORT else n
+            yield code, i + 12, n
+            i += 12 + n
+
+    for code, start, n in chunks(32, len(buf)):
+        if code != _TCODE_PROPERTIES_TABLE:
+            continue
+        for sub, s0, m in chunks(start, start + n):
+            if sub != _TCODE_REVISIONHISTORY or m < 12:
+                continue
+            body = memoryview(buf)[s0:s0 + m]
+            if zlib.crc32(body[:-4]) != struct.unpack_from("<I", body, m - 4)[0]:
+                break
+            k = 1  # the chunk's version byte
+            for _ in range(2):
+                (chars,) = struct.unpack_from("<i", body, k)
+                k += 4 + 2 * max(chars, 0)
+                body[k:k + 32] = ctm
+                k += 32
+            if k + 8 != m:
+                break
+            struct.pack_into("<I", body, m - 4, zlib.crc32(body[:-4]))
+            return bytes(buf)
+    raise ModelFileError(f"{path}: the .3dm's revision history could not be made reproducible")
 
 
 def read_3dm_result(path, joint_id: str | None = None) -> ResultReadBack:
