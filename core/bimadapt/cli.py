@@ -292,6 +292,43 @@ def _discover_parser() -> argparse.ArgumentParser:
     return d
 
 
+def _workers(text):
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
+    return n
+
+
+def _iso_time(text):
+    import datetime
+
+    try:
+        datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an ISO 8601 time such as 2026-12-14T08:00:00+00:00, got '{text}'") from None
+    return text
+
+
+def _cmd_batch(args) -> int:
+    from .batch import BatchOptions, run_batch
+
+    s = run_batch(args.models, args.scans, args.out, cell_path=args.cell, workers=args.workers,
+                  scheduler=args.scheduler, progress=not args.json,
+                  options=BatchOptions(force=args.force, created=args.created))
+    if args.json:
+        print(json.dumps({"counts": s.counts, "ran": s.ran, "reused": s.reused, "wall_s": s.wall_s,
+                          "engine": s.engine, "summary": [str(s.csv_path), str(s.json_path)]}, indent=2))
+    else:
+        print("\n".join(s.lines()))
+        for r in s.rows:
+            if r["status"] == "failed":
+                print(f"failed: {r['folder']}: {r['error']}")
+    return s.exit_code
+
+
 def _cmd_host(args) -> int:
     from .hostapi import main as host_main
 
@@ -410,6 +447,20 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--fov", action="store_true", help="keep only points inside the sensor's field of view")
     im.add_argument("-o", "--output", required=True, metavar="SCAN.npz")
     im.set_defaults(func=_cmd_scan_import)
+
+    ba = sub.add_parser("batch", help="adapt every joint with a scan of many models, on Dask (a local cluster by default)")
+    ba.add_argument("models", nargs="+", metavar="MODEL")
+    ba.add_argument("--scans", required=True, metavar="DIR", help="scans: DIR/<model>/<joint>.npz, else DIR/<joint>.npz")
+    ba.add_argument("--cell", default=None, metavar="CELL.toml", help="robot cell (default: the dissertation's)")
+    ba.add_argument("--out", required=True, metavar="DIR", help="DIR/<model>/<joint>/ per job, DIR/batch_summary.csv/.json")
+    ba.add_argument("--workers", type=_workers, default=None, metavar="N",
+                    help="local worker processes (default: one per CPU); 0 = serially, without Dask")
+    ba.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    ba.add_argument("--force", action="store_true", help="write the KRL even when the checks refuse it")
+    ba.add_argument("--created", type=_iso_time, default=None, metavar="ISO8601",
+                    help="the created time written into every output (default: when each job's inputs last changed)")
+    ba.add_argument("--json", action="store_true", help="machine-readable summary")
+    ba.set_defaults(func=_cmd_batch)
 
     h = sub.add_parser("host", help="answer one host-protocol request (the CAD plugins' client; docs/host-protocol.md)")
     h.add_argument("request", metavar="REQUEST.json", help="the request, or - for stdin")
