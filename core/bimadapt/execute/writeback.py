@@ -752,7 +752,11 @@ def write_usd_result(model_path, out_path, scene: Scene, joint: Joint, perceived
     T_sr, s_mm, s_deg = _robot_pose(joint, T_site_robot, robot_sigma_mm, robot_sigma_deg)
     with atomic_path(out_path, suffix=".usda") as tmp:
         if model_format(model_path) == "usd":
-            open_stage(model_path).Flatten().Export(str(tmp))
+            flat = open_stage(model_path).Flatten()
+            # USD's default documentation names the input's absolute path: name the file only, so the
+            # result does not depend on where the model lies (batch outputs are byte-identical)
+            flat.documentation = f"Flattened from {Path(model_path).name} by bimadapt"
+            flat.Export(str(tmp))
         else:
             write_usd(tmp, scene)
         stage = Usd.Stage.Open(str(tmp))
