@@ -7,9 +7,13 @@ The profiles are ``bimadapt.match.synthetic.specimen_profile``: two 100 mm block
 grazing faces returning nothing; the believed scene pose is off by up to +-20 mm and +-5 deg, each
 block deviates by N(0, 0.3 mm / 0.3 deg) on top. Search window +-102.4 mm and +-45 deg (seed 4.4).
 
-Run: .venv/bin/python scripts/bench_match.py [--profiles N] [--quick] [--json PATH]
-Timing is single-threaded (one core) and reports the median and p95 over the profiles, each profile
-timed as the best of ``--repeat`` runs to damp other processes on the machine.
+The record "perceive/specimen/straight" times the whole modelling step as ``bimadapt bench`` does
+(pipeline.perceive: scene fit, association, both workpiece fits and the joint model's share, on the
+product's simulated Gocator scan) with the stage medians; the last record is the machine's load.
+
+Run: taskset -c 0 .venv/bin/python scripts/bench_match.py [--profiles N] [--quick] [--json PATH]
+Timing is single-threaded (one core; pin it with taskset) and reports the median and p95 over the
+profiles, each profile timed as the best of ``--repeat`` runs to damp other processes on the machine.
 """
 
 from __future__ import annotations
@@ -202,12 +206,70 @@ def bench_simulated(specimen, condition, repeat):
         errs.append(c)
         widths.append(np.hypot(*(cB - cA)) - run.truth.width_mm[i])
         var = 0.25 * (fa.point_covariance(d1)[0, 0] + fb.point_covariance(d3)[0, 0])
+        # the robot's pose uncertainty (repeatability, hand-eye), as the pipeline adds it
+        cond = run.sim.conditions
+        s_mm, s_rad = math.hypot(cond.pose_sigma_mm, cond.hand_eye_mm), math.radians(math.hypot(cond.pose_sigma_deg,
+                                                                                            cond.hand_eye_deg))
+        var += s_mm ** 2 + (np.hypot(*(0.5 * (cA + cB))) * s_rad) ** 2
         covered.append(abs(c[0]) <= 2 * math.sqrt(var))
     first = next(i for i in range(run.sim.scan.n_profiles) if run.truth.valid[i] and len(run.sim.scan.profile(i)))
     spacing = GOCATOR_2350.x_spacing_at(float(np.median(run.sim.scan.profile(first)[:, 1])))
     rec = _summary("default", times, np.array(errs), np.array(widths), covered, fails, spacing / 6.0)
     rec.update(case=f"simulated-specimen/{specimen}", condition=condition)
     return rec
+
+
+def bench_perceive(specimen, repeat):
+    """The whole modelling step as ``bimadapt bench`` times it (pipeline.perceive: scene fit,
+    association, both workpiece fits, and the joint model's share) on the simulated Gocator specimen,
+    'ideal'; each profile's time is the best of ``repeat`` runs. Also the stages of one profile."""
+    from bimadapt.bench import Case, _simulate
+    from bimadapt.pipeline import perceive
+
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+    case = Case(f"specimen/{specimen}", "ideal", os.path.join(root, "ifc_samples", "specimen_butt_joint.ifc"),
+                specimen, "gocator2350", seed=100)
+    scene, joint, spec, run = _simulate(case)
+    perceive(scene, joint, run.sim.scan, spec=spec)  # compile and cache
+    secs = np.min([perceive(scene, joint, run.sim.scan, spec=spec).seconds for _ in range(repeat)], axis=0)
+    secs = secs[run.truth.valid]
+    rec = {"method": "default", "case": f"perceive/specimen/{specimen}", "profiles": int(len(secs)),
+           "ms_per_profile_median": float(np.median(secs) * 1e3),
+           "ms_per_profile_p95": float(np.percentile(secs, 95) * 1e3)}
+    rec.update(_stage_times(run, joint, spec, repeat))
+    return rec
+
+
+def _stage_times(run, joint, spec, repeat):
+    """Median ms over the profiles of each stage of ``model_profile`` (best of ``repeat`` each)."""
+    from bimadapt.joint.perceive import designed_corners_in_scan_plane
+    from bimadapt.match.associate import associate_points, fit_scene, voxel_filter
+    from bimadapt.match.bnb import bnb_match
+    from bimadapt.pipeline import ExpectedViews, PerceptionOptions, _association_options
+
+    from bimadapt.model import load_model
+
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+    scene = load_model(os.path.join(root, "ifc_samples", "specimen_butt_joint.ifc"))
+    views = ExpectedViews(scene, joint, spec, PerceptionOptions())
+    T0 = run.sim.scan.poses[0]
+    c = designed_corners_in_scan_plane(joint, T0)
+    a, b = joint.workpiece_a, joint.workpiece_b
+    sm = prepare_scene(views.model_at(T0), (a, b), joint.gap_width_mm, _association_options(PerceptionOptions(), spec),
+                       focus={a: c[0][None], b: c[2][None]})
+    o = sm.options
+    st = {"bnb": [], "scene_fit": [], "association": [], "model_profile": []}
+    for i in range(run.sim.scan.n_profiles):
+        if not run.truth.valid[i]:
+            continue
+        pts = run.sim.scan.profile(i)
+        sub = voxel_filter(pts, o.scene_voxel_mm)
+        st["bnb"].append(_timed(lambda: bnb_match(sm.tables.scene, sub, None, o.scene), repeat)[1])
+        sf, t = _timed(lambda: fit_scene(sm, pts), repeat)
+        st["scene_fit"].append(t)
+        st["association"].append(_timed(lambda: associate_points(sm, pts, sf.pose), repeat)[1])
+        st["model_profile"].append(_timed(lambda: model_profile(sm, pts), repeat)[1])
+    return {f"stage_{k}_ms_median": float(np.median(v) * 1e3) for k, v in st.items()}
 
 
 def main(argv=None) -> int:
@@ -241,6 +303,7 @@ def main(argv=None) -> int:
             for cond in ("ideal", "realistic"):
                 for sp in specimens:
                     records.append(bench_simulated(sp, cond, a.repeat))
+            records.append(bench_perceive("straight", a.repeat))
 
     slow = profiles[: (10 if a.quick else 30)]
     pyr, build_s, times, errs, widths, fails = bench_seed(slow, 1, GRCSM_CHAPTER4)
@@ -261,6 +324,8 @@ def main(argv=None) -> int:
     rate, _ = agreement_rate(cases, small)
     records.append({"method": "seed-grcsm-vs-brute", "problems": len(cases), "agreement_rate": rate})
 
+    load = os.getloadavg()
+    records.append({"method": "machine", "load_1_5_15": list(load), "cpus": os.cpu_count()})
     for r in records:
         print(json.dumps(r))
     if a.json:

@@ -80,3 +80,13 @@ def test_an_as_built_beyond_the_construction_tolerances_is_a_verdict_not_a_failu
 def test_a_closed_gap_is_a_gross_mismatch(plan):
     pj = _run(plan, [[0, 0, 0], [-5.0, 0, 0]])  # B pushed past A
     assert np.all(pj.flags & MISMATCH) and not pj.ok.any()
+
+
+def test_the_designed_corners_of_many_scan_planes_at_once_equal_one_at_a_time(plan):
+    from bimadapt.joint.perceive import designed_corners_in_scan_planes
+
+    j = specimen_joint()
+    many = designed_corners_in_scan_planes(j, plan.poses)
+    one = np.array([designed_corners_in_scan_plane(j, T) for T in plan.poses])
+    assert many.shape == (len(plan.poses), 4, 2)
+    assert np.allclose(many, one, atol=1e-9)

@@ -216,3 +216,18 @@ def test_the_seed_flow_registers_scene_and_components_with_grcsm(rng):
     c, _ = _gap_centre(res)
     # the seed's accuracy is its finest cell (about 0.1 mm here), far from the refined default
     assert np.hypot(*(c - _true_centre(p))) < 1.0
+
+
+def test_the_compiled_association_equals_the_numpy_reference(rng):
+    from bimadapt.match.associate import associate_points
+
+    p0 = specimen_profile(rng)
+    scene = _scene(p0.model)
+    for _ in range(5):
+        p = specimen_profile(rng, _belief_error(rng), extra=[np.array([[-30.0, 490.0], [-10.0, 492.0]])])
+        pose = Pose2D(rng.uniform(-20, 20), rng.uniform(-20, 20), rng.uniform(-5, 5))
+        pts = np.vstack([p.points, rng.uniform([-150, 400], [150, 600], (50, 2))])  # some off the tables
+        a = associate_points(scene, pts, pose)
+        b = associate_points(scene, pts, pose, use_numba=False)
+        assert np.array_equal(a, b)
+        assert (a >= 0).any() and (a < 0).any()

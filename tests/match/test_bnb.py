@@ -86,3 +86,38 @@ def test_rejecting_points_with_nan(rng):
     pts[3, 0] = np.nan
     with pytest.raises(ValueError, match="points"):
         bnb_match(tab, pts, SearchWindow(1, 1, 1))
+
+
+def _free_space_case(rng):
+    """Two faces with a gap, a free-space scene table, and points that include an unmodelled object a
+    few mm in front of the faces (off the table's front edge at some poses)."""
+    from bimadapt.match.lookup import build_scene_tables
+
+    model = {"A": [np.array([[-40.0, 100.0], [-2.0, 100.0]])], "B": [np.array([[2.0, 100.0], [40.0, 100.0]])]}
+    tables = build_scene_tables(model, 1.0, 1.0, free_space=0.5)
+    true = Pose2D(rng.uniform(-8, 8), rng.uniform(-2, 2), rng.uniform(-2, 2))
+    xs = np.concatenate([np.arange(-45.0, -2.0, 0.7), np.arange(2.3, 45.0, 0.7)])
+    faces = true.apply(np.column_stack([xs, np.full(len(xs), 100.0)]))
+    c0 = rng.uniform(-30, 30)
+    cable = np.column_stack([np.linspace(c0 - 8, c0 + 8, 25), 100.0 - rng.uniform(4.0, 9.0, 25)])
+    pts = np.vstack([faces, cable]) + rng.normal(0, 0.1, (len(faces) + 25, 2))
+    w = SearchWindow(rng.uniform(10, 25), rng.uniform(10, 25), rng.uniform(3, 6))
+    return tables.scene, pts, w, BnbOptions(cell_mm=1.0, sigma_mm=1.0, window=w, min_score_fraction=0.0)
+
+
+def test_branch_and_bound_is_exact_on_a_free_space_table_where_points_leave_the_grid(rng):
+    # a free-space table holds negative values up to its edge: a bound whose window reaches past
+    # the edge must count the leaves off the table (score 0), or it prunes the optimum
+    for _ in range(20):
+        tab, pts, w, o = _free_space_case(rng)
+        fast = bnb_match(tab, pts, w, o)
+        ref = brute_match(tab, pts, w, o)
+        assert fast.score == ref.score
+        assert fast.pose == ref.pose
+
+
+def test_the_python_kernel_equals_the_compiled_one_on_a_free_space_table(rng):
+    tab, pts, w, o = _free_space_case(rng)
+    a = bnb_match(tab, pts, w, o, use_numba=True)
+    b = bnb_match(tab, pts, w, o, use_numba=False)
+    assert a.pose == b.pose and a.score == b.score and a.evaluations == b.evaluations

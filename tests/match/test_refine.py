@@ -70,3 +70,114 @@ def test_a_prior_keeps_undetermined_directions_at_the_start():
 def test_too_few_points_give_no_fit():
     fit = refine([np.array([[0.0, 0.0], [1.0, 0.0]])], np.zeros((2, 2)), Pose2D())
     assert fit.status == "no fit"
+
+
+# A 3 mm scanner (Hokuyo-like: 0.352 deg steps, sigma 3 mm) over a block whose edge lies off the
+# central beam; the block's wall below the edge is in view of the as-built but not in the model.
+SCANNER_STEP_DEG, SCANNER_SIGMA = 0.352, 3.0
+SCANNER = RefineOptions(sigma_mm=SCANNER_SIGMA, gate_mm=12.0, max_incidence_deg=85.0)
+
+
+def _block_scan(rng, edge_x, range_mm=250.0, gap_mm=25.0, background_mm=None):
+    """A block x >= edge_x (top face at ``range_mm``, 25 mm deep, its wall in view) and, across a gap,
+    another block: the first's points (n, 2), the other's (k, 2), the first's model (its top face
+    from the edge outwards) and its true edge (2,)."""
+    from bimadapt.match.synthetic import raycast
+
+    block = np.array([[edge_x, range_mm + 25.0], [edge_x, range_mm], [edge_x + 150.0, range_mm],
+                      [edge_x + 150.0, range_mm + 25.0]])
+    other = np.array([[edge_x - gap_mm - 150.0, range_mm], [edge_x - gap_mm, range_mm],
+                      [edge_x - gap_mm, range_mm + 25.0]])
+    k = np.arange(-85, 86)
+    b = (k + rng.uniform(-0.5, 0.5)) * SCANNER_STEP_DEG
+    polys = [block, other]
+    if background_mm is not None:
+        z = range_mm + background_mm
+        polys.append(np.array([[-300.0, z], [300.0, z]]))
+    hits = raycast(b, polys, max_incidence_deg=85.0)
+    keep = np.all(np.isfinite(hits), axis=1)
+    hits, b = hits[keep], b[keep]
+    r = np.hypot(hits[:, 0], hits[:, 1])
+    pts = hits * ((r + rng.normal(0, SCANNER_SIGMA, len(r))) / r)[:, None]
+    mine = (hits[:, 0] >= edge_x - 1e-9) & (hits[:, 1] < range_mm + 25.0 + 1e-9)
+    model = [np.array([[edge_x, range_mm], [edge_x + 150.0, range_mm]])]
+    return pts[mine], pts[~mine], model, np.array([edge_x, range_mm])
+
+
+def test_a_single_range_outlier_inside_a_face_does_not_move_its_edge(rng):
+    # one return of the face flagged unexpected (a 4-sigma range excursion) sits a few steps from the
+    # edge: it is noise, not a hole whose end would bracket the face's end
+    moved = []
+    for _ in range(20):
+        pts, others, model, edge = _block_scan(rng, 20.0)
+        b = np.degrees(np.arctan2(pts[:, 0], pts[:, 1]))
+        top = np.flatnonzero(np.abs(pts[:, 1] - 250.0) < 9.0)
+        j = top[np.argsort(b[top])][4]  # the 5th return from the edge
+        stray = pts[j].copy()
+        stray *= (np.hypot(*stray) + 14.0) / np.hypot(*stray)
+        own = np.delete(pts, j, axis=0)
+        fit = refine(model, own, Pose2D(0.5, 0.0, 0.0), SCANNER, others=np.vstack([others, stray]))
+        assert fit.ok, fit.message
+        moved.append(fit.pose.apply(edge[None])[0, 0] - edge[0])
+    # without the stray rule the edge is pulled ~5 steps (6-7 mm) towards the stray point
+    assert np.max(np.abs(moved)) < 3.0, moved
+
+
+def _edge_coverage(rng, options, n=150):
+    z = []
+    for _ in range(n):
+        pts, others, model, edge = _block_scan(rng, rng.uniform(10.0, 30.0))
+        fit = refine(model, pts, Pose2D(rng.normal(0, 0.5), rng.normal(0, 0.5), 0.0), options, others=others)
+        assert fit.ok, fit.message
+        err = fit.pose.apply(edge[None])[0, 0] - edge[0]
+        z.append(err / np.sqrt(fit.point_covariance(edge)[0, 0]))
+    return float(np.mean(np.abs(z) <= 2.0))
+
+
+def test_the_edge_uncertainty_of_a_3_mm_scanner_covers_its_error(rng):
+    # range noise lets the first returns of the wall below the edge (in view beyond ~22 mm off the
+    # axis) pass for the face: the bracket reaches inside a last return that lies behind its face,
+    # so that about 95 % of the errors lie within 2 sigma; the plain bracket covers far fewer
+    covered = _edge_coverage(rng, SCANNER)
+    plain = _edge_coverage(np.random.default_rng(1), SCANNER.with_(edge_behind_sigmas=np.inf))
+    assert 0.88 <= covered <= 1.0, covered
+    assert plain < covered - 0.1, (plain, covered)
+
+
+def test_a_sliver_of_a_grazing_wall_at_the_edge_is_the_edge_itself(rng):
+    # the visibility cut can leave a few 1e-4 mm of a grazing wall below an edge; with a background
+    # behind the gap, that sliver's foot must not count as a second boundary half a step beyond the
+    # edge (the plain model and the one with the sliver give the same edge)
+    err = {False: [], True: []}
+    for _ in range(30):
+        pts, others, model, edge = _block_scan(rng, rng.uniform(-5.0, 5.0), background_mm=50.0)
+        start = Pose2D(rng.normal(0, 0.5), rng.normal(0, 0.5), 0.0)
+        for sliver in (False, True):
+            m = [np.vstack([edge + [0.0, 4e-4], model[0]])] if sliver else model
+            fit = refine(m, pts, start, SCANNER, others=others)
+            assert fit.ok, fit.message
+            err[sliver].append(fit.pose.apply(edge[None])[0, 0] - edge[0])
+    assert np.max(np.abs(np.subtract(err[True], err[False]))) < 0.05
+
+
+def test_the_python_refinement_equals_the_compiled_one_with_edge_brackets(rng):
+    for edge_x in (5.0, 26.0):
+        pts, others, model, edge = _block_scan(rng, edge_x, background_mm=50.0)
+        start = Pose2D(0.4, -0.3, 0.1)
+        a = refine(model, pts, start, SCANNER, others=others, use_numba=True)
+        b = refine(model, pts, start, SCANNER, others=others, use_numba=False)
+        assert a.ok and b.ok
+        assert np.allclose(a.pose.as_array(), b.pose.as_array(), atol=1e-9)
+        assert np.allclose(a.covariance, b.covariance, rtol=1e-6)
+
+
+def test_a_far_hit_across_an_empty_gap_does_not_occlude_an_edge_whose_wall_is_modelled(rng):
+    # the model holds the block's grazing wall (its foot 25 mm below the edge); the other block's
+    # first return lies many empty rays away, nearer than that foot but not than the edge: the rays
+    # between returned nothing, so it occludes nothing and the edge is bracketed
+    for _ in range(10):
+        pts, others, model, edge = _block_scan(rng, rng.uniform(2.0, 8.0))
+        walled = [np.vstack([edge + [0.0, 25.0], model[0]])]
+        fit = refine(walled, pts, Pose2D(rng.normal(0, 0.5), rng.normal(0, 0.5), 0.0), SCANNER, others=others)
+        assert fit.ok, fit.message
+        assert abs(fit.pose.apply(edge[None])[0, 0] - edge[0]) < 2.0

@@ -55,3 +55,20 @@ def test_rejecting_a_model_polyline_with_one_vertex():
 def test_rejecting_a_negative_window():
     with pytest.raises(ValueError, match="x_mm"):
         SearchWindow(-1.0, 1.0, 1.0)
+
+
+def test_batched_poses_move_points_and_covariances_as_one_at_a_time(rng):
+    from bimadapt.match.types import apply_poses, point_covariance
+
+    poses = np.column_stack([rng.normal(0, 5, 20), rng.normal(0, 5, 20), rng.normal(0, 10, 20)])
+    pts = rng.normal(0, 100, (20, 2))
+    A = rng.normal(0, 0.1, (20, 3, 3))
+    covs = A @ np.transpose(A, (0, 2, 1))
+    img, cc = apply_poses(poses, pts, covs)
+    for i in range(20):
+        p = Pose2D(*poses[i])
+        assert np.allclose(img[i], p.apply(pts[i])[0])
+        Rp = p.R @ pts[i]  # first order: d(R p + t) = (dx, dz) + dtheta (rad) * perp(R p)
+        J = np.array([[1.0, 0.0, -Rp[1] * np.pi / 180.0], [0.0, 1.0, Rp[0] * np.pi / 180.0]])
+        assert np.allclose(cc[i], J @ covs[i] @ J.T)
+        assert np.allclose(point_covariance(p, covs[i], pts[i]), cc[i])

@@ -21,8 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import invert
-from ..match.types import Pose2D, point_covariance
+from ..match.types import apply_poses
 from ..model.scene import Joint
 from .profile import ProfileGeometry, profile_geometry
 
@@ -111,17 +110,24 @@ def designed_corners_in_scan_plane(joint: Joint, T_world_sensor) -> np.ndarray:
 
     The designed corner lines run along g; each is cut with the sensor's x-z plane.
     """
-    T = np.asarray(T_world_sensor, dtype=np.float64)
-    n = T[:3, 1]
+    return designed_corners_in_scan_planes(joint, np.asarray(T_world_sensor, dtype=np.float64)[None],
+                                           "T_world_sensor")[0]
+
+
+def designed_corners_in_scan_planes(joint: Joint, poses, name: str = "poses") -> np.ndarray:
+    """(P, 4, 2) ``designed_corners_in_scan_plane`` for each of poses (P, 4, 4) T_world_sensor, at once."""
+    T = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+    n = T[:, :3, 1]
     g = joint.direction
     base = joint.corners_world(0.0)
-    denom = float(g @ n)
-    if abs(denom) < 1e-9:
-        raise ValueError("T_world_sensor: the scan plane is parallel to the joint")
-    s = ((T[:3, 3] - base) @ n) / denom
-    pts = base + s[:, None] * g
-    local = (invert(T) @ np.column_stack([pts, np.ones(4)]).T).T
-    return local[:, [0, 2]]
+    denom = n @ g
+    if np.any(np.abs(denom) < 1e-9):
+        raise ValueError(f"{name}: the scan plane is parallel to the joint")
+    s = np.einsum("pki,pi->pk", T[:, None, :3, 3] - base[None], n) / denom[:, None]
+    pts = base[None] + s[..., None] * g
+    # rigid inverse: R^T (p - t)
+    local = np.einsum("pji,pkj->pki", T[:, :3, :3], pts - T[:, None, :3, 3])
+    return local[..., [0, 2]]
 
 
 def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=None, inliers=None, n_points=None,
@@ -148,15 +154,11 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
     inl = np.zeros((P, 2), int) if inliers is None else np.asarray(inliers).reshape(P, 2)
     npt = np.zeros((P, 2), int) if n_points is None else np.asarray(n_points).reshape(P, 2)
 
-    stations = np.array([station_of(joint, T) for T in poses])
-    designed = np.array([designed_corners_in_scan_plane(joint, T) for T in poses])
-    cs = np.empty((P, 4, 2))
-    ccov = np.empty((P, 4, 2, 2))
-    for i in range(P):
-        for k, w in ((0, 0), (1, 0), (2, 1), (3, 1)):
-            pose = Pose2D(*fits[i, w])
-            cs[i, k] = pose.apply(designed[i, k])[0]
-            ccov[i, k] = point_covariance(pose, cov[i, w], designed[i, k])
+    stations = (poses[:, :3, 3] - joint.T_world_joint[:3, 3]) @ joint.direction
+    designed = designed_corners_in_scan_planes(joint, poses)
+    # p1, p2 move with A's fit, p3, p4 with B's
+    wk = np.array([0, 0, 1, 1])
+    cs, ccov = apply_poses(fits[:, wk], designed, cov[:, wk])
     local = np.zeros((P, 4, 4))
     local[..., 0], local[..., 2], local[..., 3] = cs[..., 0], cs[..., 1], 1.0
     world = np.einsum("pij,pkj->pki", poses, local)[..., :3]
@@ -197,7 +199,8 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
             share = np.where(npt[i] > 0, inl[i] / np.maximum(npt[i], 1), 1.0)
             if bad_rms.any() or (share < checks.min_inlier_share).any():
                 flags[i] |= MISMATCH
-                why.append(f"fit residual {np.nanmax(rms[i]):.3g} mm / inlier share {share.min():.2f}")
+                worst = np.nanmax(rms[i]) if np.isfinite(rms[i]).any() else float("nan")
+                why.append(f"fit residual {worst:.3g} mm / inlier share {share.min():.2f}")
             # the opening must be a gap: p3 beyond p1 along the designed opening, not closed
             if not (np.isfinite(geom.width_opening[i]) and t[i] @ td[i] > 0):
                 flags[i] |= MISMATCH

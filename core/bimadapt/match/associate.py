@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .bnb import bnb_match
+from ._jit import njit
 from .lookup import SCORE_MAX, PrecomputedTable, SceneTables, build_precomputed, build_scene_tables
 from .options import AssociationOptions
 from .refine import PreparedModel, beam_step_of, prior_matrix, refine, refine_arrays, static_params
@@ -132,6 +133,7 @@ def prepare_scene(model, workpieces=None, gap_mm: float | None = None,
                                              gate_mm=max(options.refine.gate_mm, 3.0 * tables.scene.blur_mm)),
         "stack": np.stack([tables.objects[o] for o in ids]),
         "threshold": SCORE_MAX * math.exp(-0.5 * options.associate_sigmas ** 2),
+        "threshold_int": math.ceil(SCORE_MAX * math.exp(-0.5 * options.associate_sigmas ** 2)),
         "wp_window": SearchWindow(half, half, options.workpiece_theta_deg),
         "wp_bnb": so.with_(cell_mm=wcell),
         "wp_refine": options.refine.with_(sigma_mm=so.sigma_mm, gate_mm=max(3.0 * wblur, 4.0 * so.sigma_mm)),
@@ -160,10 +162,78 @@ def voxel_filter(points: np.ndarray, voxel_mm: float) -> np.ndarray:
     return points[np.sort(idx)]
 
 
-def associate_points(scene: SceneModel, points: np.ndarray, pose: Pose2D) -> np.ndarray:
+def associate_points(scene: SceneModel, points: np.ndarray, pose: Pose2D, use_numba: bool = True) -> np.ndarray:
     """Labels (n,) int of points (n, 2) mm: the object (index into object_ids) whose table scores each
     point highest after mapping it into the model by the inverse of the scene ``pose``; -1 where no
-    object scores above the association threshold."""
+    object scores above the association threshold (the first object wins a tie).
+    ``use_numba=False`` runs the vectorised numpy reference (``associate_points_numpy``)."""
+    pts = check_points(points)
+    if not use_numba:
+        return associate_points_numpy(scene, pts, pose)
+    return _associate_arrays(scene, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), pose)
+
+
+@njit
+def _split_by_label(px, pz, bear, rng, lab, k):
+    """One pass over a profile in bearing order: (x, z, bearings) of the points labelled k and
+    (bearings, ranges) of the others, each (m,) contiguous and still in bearing order."""
+    n = px.shape[0]
+    m = 0
+    for i in range(n):
+        if lab[i] == k:
+            m += 1
+    mx, mz, mb = np.empty(m), np.empty(m), np.empty(m)
+    ob, orr = np.empty(n - m), np.empty(n - m)
+    a = 0
+    b = 0
+    for i in range(n):
+        if lab[i] == k:
+            mx[a], mz[a], mb[a] = px[i], pz[i], bear[i]
+            a += 1
+        else:
+            ob[b], orr[b] = bear[i], rng[i]
+            b += 1
+    return mx, mz, mb, ob, orr
+
+
+def _associate_arrays(scene: SceneModel, px, pz, pose: Pose2D) -> np.ndarray:
+    g = scene.tables.scene.grid
+    inv = pose.inverse()
+    a = math.radians(inv.theta)
+    fp = np.array([math.cos(a), math.sin(a), inv.x, inv.z, g.origin[0], g.origin[1], g.cell[0], g.cell[1]])
+    return _associate_kernel(px, pz, fp, scene.prepared["stack"], int(scene.prepared["threshold_int"]))
+
+
+@njit
+def _associate_kernel(px, pz, fp, stack, threshold):
+    """Per point: u = R p + t (the inverse scene pose fp[0:4] = cos, sin, tx, tz), its cell in the grid
+    (origin fp[4:6], cell fp[6:8]) and the object of ``stack`` (k, nx, nz) scoring it highest, or -1
+    when off the grid or below ``threshold``."""
+    n = px.shape[0]
+    k, nx, nz = stack.shape
+    out = np.full(n, -1, dtype=np.int64)
+    c, s, tx, tz, ox, oz, hx, hz = fp[0], fp[1], fp[2], fp[3], fp[4], fp[5], fp[6], fp[7]
+    for i in range(n):
+        ux = c * px[i] - s * pz[i] + tx
+        uz = s * px[i] + c * pz[i] + tz
+        ix = int(math.floor((ux - ox) / hx))
+        iz = int(math.floor((uz - oz) / hz))
+        if ix < 0 or ix >= nx or iz < 0 or iz >= nz:
+            continue
+        best = -1
+        top = -1
+        for o in range(k):
+            v = int(stack[o, ix, iz])
+            if v > top:
+                top = v
+                best = o
+        if top >= threshold:
+            out[i] = best
+    return out
+
+
+def associate_points_numpy(scene: SceneModel, points: np.ndarray, pose: Pose2D) -> np.ndarray:
+    """Vectorised numpy reference of ``associate_points`` (same labels)."""
     pts = check_points(points)
     g = scene.tables.scene.grid
     u = pose.inverse().apply(pts)
@@ -190,7 +260,6 @@ def fit_scene(scene: SceneModel, points, initial: Pose2D = IDENTITY, window: Sea
     coarse = bnb_match(scene.tables.scene, sub, window, o.scene, initial)
     if not coarse.ok:
         return coarse
-    h = scene.tables.scene.cell_mm
     # all points, with the brackets at the ends of the scene's runs of returns (the gap's edges):
     # the lateral position of a scene of flat faces rests on them
     pr = scene.prepared
@@ -233,11 +302,15 @@ def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_s
                              pr.get(("focus", wid), pr["no_focus"]), str(wid))
 
     def in_window(fit: FitResult) -> bool:
-        corr = fit.pose.compose(around.inverse())
+        # the correction fit o around^-1, applied to the table's pivot c: how far c moved
+        dth = math.radians(fit.pose.theta - around.theta)
+        cd, sd = math.cos(dth), math.sin(dth)
+        tx, tz = fit.pose.x - (cd * around.x - sd * around.z), fit.pose.z - (sd * around.x + cd * around.z)
         c = table.pivot
-        moved = corr.apply(c[None])[0] - c
+        mx = cd * c[0] - sd * c[1] + tx - c[0]
+        mz = sd * c[0] + cd * c[1] + tz - c[1]
         lim = half + 2.0 * table.cell_mm
-        return abs(moved[0]) <= lim and abs(moved[1]) <= lim and abs(corr.theta) <= o.workpiece_theta_deg + 1.0
+        return abs(mx) <= lim and abs(mz) <= lim and abs(fit.pose.theta - around.theta) <= o.workpiece_theta_deg + 1.0
 
     score, levels, evals = float("nan"), 0, 0
     fine = None
@@ -274,8 +347,12 @@ def model_profile(scene: SceneModel, points, initial: Pose2D = IDENTITY, window:
     raw = np.asarray(points, dtype=np.float64)
     if raw.ndim != 2 or raw.shape[1] != 2:
         raise ValueError(f"points: expected an (n, 2) array of (x, z) mm, got shape {raw.shape}")
-    finite = np.all(np.isfinite(raw), axis=1)
-    pts = raw[finite] if not finite.all() else raw
+    if np.isfinite(raw).all():  # the usual case, without a per-row pass
+        finite = None
+        pts = raw
+    else:
+        finite = np.all(np.isfinite(raw), axis=1)
+        pts = raw[finite]
     o = scene.options
     labels = np.full(len(raw), -1, dtype=np.int64)
     if len(pts) < o.min_points:
@@ -288,20 +365,18 @@ def model_profile(scene: SceneModel, points, initial: Pose2D = IDENTITY, window:
         pts, bear = pts[order], bear[order]
     else:
         order = None
-    step = float(np.median(np.diff(bear))) if len(bear) > 2 else 0.0
+    step = beam_step_of(bear, presorted=True)
     rng = np.hypot(pts[:, 0], pts[:, 1])
+    px_all, pz_all = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
     sfit = fit_scene(scene, pts, initial, window, beam_step=step, _bearings=bear)
     if not sfit.ok:
         return ProfileModel(sfit, labels, scene.object_ids, {}, "no fit", sfit.message)
-    lab = associate_points(scene, pts, sfit.pose)
+    lab = _associate_arrays(scene, px_all, pz_all, sfit.pose)
     fits = {}
     bad = []
     for wid in scene.workpieces:
-        mine = lab == scene.object_ids.index(wid)
-        not_mine = ~mine
-        arrays = (np.ascontiguousarray(pts[mine, 0]), np.ascontiguousarray(pts[mine, 1]), bear[mine], bear[not_mine],
-                  rng[not_mine])
-        f = fit_workpiece(scene, wid, pts[mine], None, sfit.pose, beam_step=step, _arrays=arrays)
+        arrays = _split_by_label(px_all, pz_all, bear, rng, lab, scene.object_ids.index(wid))
+        f = fit_workpiece(scene, wid, np.column_stack(arrays[:2]), None, sfit.pose, beam_step=step, _arrays=arrays)
         fits[wid] = f
         if not f.ok:
             bad.append(f.message)
@@ -311,7 +386,10 @@ def model_profile(scene: SceneModel, points, initial: Pose2D = IDENTITY, window:
         sub[:] = lab
     else:
         sub[order] = lab
-    labels[np.flatnonzero(finite)] = sub
+    if finite is None:
+        labels[:] = sub
+    else:
+        labels[np.flatnonzero(finite)] = sub
     return ProfileModel(sfit, labels, scene.object_ids, fits, "no fit" if bad else "ok", "; ".join(bad))
 
 

@@ -8,8 +8,10 @@ enumerated at the step that moves the farthest point (from the pivot c) by at mo
 A node covers a run of rotations [j0, j1] and a 2^k x 2^k block of translations. Its bound looks
 each point up at the precomputation grid whose sliding window covers the 2^k block grown by the
 point's largest displacement over the rotation run, e_i = ceil(2 |d_i - c| sin(dphi / 2) / cell),
-evaluated at the run's central angle. Every leaf (one rotation, one translation) the node holds
-scores at most its bound, so the best-first search (a heap keyed by bound, ties broken by the
+evaluated at the run's central angle; a window that reaches past the table's edge bounds by at least
+0 (a leaf off the table scores 0, and a free-space table is negative up to its edge). Every leaf (one
+rotation, one translation) the node holds scores at most its bound, so the best-first search (a
+heap keyed by bound, ties broken by the
 lexicographically smallest (rotation, a, b)) pops the exact optimum of the exhaustive search in
 ``brute`` first, the same pose as ``brute`` even on ties. Tests check this on seeded problems.
 """
@@ -72,7 +74,7 @@ def _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, cphi, sphi, 
         if sin_half > 0.0:
             e = int(math.ceil(2.0 * rr[i] * sin_half / h * (1.0 + 1e-9) + 1e-9))
         size = size0 + 2 * e
-        kk = 0
+        kk = k  # size >= 2^k
         while (1 << kk) < size:
             kk += 1
         if kk >= nlev:
@@ -81,12 +83,25 @@ def _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, cphi, sphi, 
         sz = iz + b0 - e
         if sx + size - 1 < 0 or sx >= nx or sz + size - 1 < 0 or sz >= nz:
             continue
-        if sx < 0:
-            sx = 0
-        if sz < 0:
-            sz = 0
-        total += grids_flat[offs[kk] + sx * nz + sz]
+        v = _window_max(grids_flat, offs[kk], nx, nz, sx, sz, size)
+        total += v
     return total
+
+
+@njit
+def _window_max(grids_flat, base, nx, nz, sx, sz, size):
+    """The sliding maximum of the window [sx, sx + size) x [sz, sz + size) that overlaps the grid;
+    where it reaches beyond the grid, a leaf there scores 0 (off the table), so the bound is at
+    least 0 (tables with free-space penalties hold negative values)."""
+    outside = sx < 0 or sz < 0 or sx + size > nx or sz + size > nz
+    if sx < 0:
+        sx = 0
+    if sz < 0:
+        sz = 0
+    v = grids_flat[base + sx * nz + sz]
+    if outside and v < 0:
+        v = 0
+    return v
 
 
 @njit
@@ -117,11 +132,7 @@ def _bound_rot(grids_flat, offs, nx, nz, IX, IZ, j, a0, b0, k):
         sz = IZ[j, i] + b0
         if sx + size - 1 < 0 or sx >= nx or sz + size - 1 < 0 or sz >= nz:
             continue
-        if sx < 0:
-            sx = 0
-        if sz < 0:
-            sz = 0
-        total += grids_flat[base + sx * nz + sz]
+        total += _window_max(grids_flat, base, nx, nz, sx, sz, size)
     return total
 
 

@@ -83,6 +83,12 @@ class RefineOptions:
         silhouette vertex is an occlusion by another object and is left out.
     sigma_mm : sensor sigma, the floor of the residual scale used in the covariance.
     min_inliers : fewer inliers gives 'no fit'.
+    edge_behind_sigmas : a run's last return that lies more than this many sigmas behind its face
+        may be a return of a surface beyond the edge that the model lacks (a wall below it that the
+        as-built turns into view) passing for the face within the gate: its bracket then reaches
+        inside the last return by the bearing span such a return can take, gate_sigmas * sigma *
+        sin(incidence) across the beam (one-sided, 16 % of plain face ends at 1 sigma; negligible
+        for a 0.02 mm triangulation profiler, about a beam step for a 3 mm scanner off its axis).
     """
 
     gate_mm: float = 2.0
@@ -97,6 +103,7 @@ class RefineOptions:
     max_incidence_deg: float | None = 80.0
     sigma_mm: float = 0.02
     min_inliers: int = 5
+    edge_behind_sigmas: float = 1.0
 
     def with_(self, **kw) -> "RefineOptions":
         return replace(self, **kw)

@@ -9,18 +9,26 @@ for a small rotation about the model's centre and a translation.
 
 Edge bracketing (``silhouettes``): a flat face slides along itself, so the lateral position of a
 workpiece rests on where its returns stop. The object's points, in bearing order, form runs of
-returns, broken by holes (rays that returned nothing) and by other objects' hits. At each end of a
-run, with beam step d:
+returns, broken by holes (rays that returned nothing) and by two or more stray points (other
+objects' hits, unexplained points, its own points outside the gate; a single one is a range
+outlier, e.g. a 3-sigma excursion of a 3 mm scanner flagged unexpected, not a hole). At each end of
+a run, with beam step d:
 - the return boundary (the end of a returning face nearest in bearing) lies between the last return
   and the next ray, [last, last + d];
 - at the outer ends, the occupancy boundary (the extreme vertex of all its edges, e.g. the foot of a
   grazing wall) lies between the ray before the next foreign hit and that hit, [next - d, next];
-- when both are the same vertex and the next hit is adjacent, it lies in [last, next].
+- when both are the same vertex (within TOL.ray_mm: the visibility cut leaves slivers of grazing
+  walls) and the next hit is adjacent, it lies in [last, next].
 Each is a uniform quantisation: the vertex is held to the bracket's mid ray with variance
-(range x bracket width)^2 / 12. An end where the profile stops is left out, one whose next hit lies
-in front of the object (an occluder) too, and with ``focus`` points (the joint's corners) every end
-farther than ``focus_radius_mm`` from them (a far edge that is not as designed). Points past the end
-of a face are returns for the brackets but pull on nothing: the model has no face there.
+(range x bracket width)^2 / 12. Range noise widens the return boundary: a last return more than
+``edge_behind_sigmas`` behind its face may be a return of a surface beyond the edge that the model
+lacks (the wall below it, turned into view by the as-built) passing for the face within the gate;
+the bracket then reaches inside the last return by the bearing span of such returns,
+gate_sigmas * sigma * sin(incidence) across the beam (``_inner_extension``). An end where the
+profile stops is left out, one whose next hit lies in front of the bracketed vertex (an occluder or
+its shadow) too, and with ``focus`` points (the joint's corners) every end farther than
+``focus_radius_mm`` from them (a far edge that is not as designed). Points past the end of a face
+are returns for the brackets but pull on nothing: the model has no face there.
 
 Covariance: inv(H_points / s^2 + H_brackets + prior), s^2 = max(sigma^2, RSS / (n - 3)), over the
 local (dx, dz, dtheta) and mapped to the pose's (x mm, z mm, theta deg). The whole loop is one
@@ -38,7 +46,10 @@ from ._jit import njit
 from .options import RefineOptions
 from .types import FitResult, Pose2D, check_points, model_segments, no_fit
 
-SQRT12 = math.sqrt(12.0)
+_SAME_VERTEX_MM = TOL.ray_mm
+"""Occupancy and return boundaries closer than this are one vertex (a visibility cut can leave a
+sliver of a grazing wall, a few 1e-4 mm long, at the edge)."""
+
 
 
 @njit
@@ -143,7 +154,7 @@ def _bracket_term(Hs, gs, vx, vz, b0, b1, cx, cz, floor_sd):
     nx_ = math.cos(mid)
     nz_ = -math.sin(mid)
     r = nx_ * vx + nz_ * vz
-    sd = math.sqrt(vx * vx + vz * vz) * abs(b1 - b0) / SQRT12
+    sd = math.sqrt(vx * vx + vz * vz) * abs(b1 - b0) / math.sqrt(12.0)
     if sd < floor_sd:
         sd = floor_sd
     w = 1.0 / (sd * sd)
@@ -155,6 +166,38 @@ def _bracket_term(Hs, gs, vx, vz, b0, b1, cx, cz, floor_sd):
         gs[a] += J[a] * r * w
         for b in range(3):
             Hs[a, b] += J[a] * J[b] * w
+
+
+@njit
+def _behind_face(psegs, j, qx, qz):
+    """Distance (mm) of point (qx, qz) behind the line of segment j as the sensor at the origin sees
+    it (negative in front)."""
+    ax, az = psegs[j, 0], psegs[j, 1]
+    vx, vz = psegs[j, 2] - ax, psegs[j, 3] - az
+    L = math.sqrt(vx * vx + vz * vz)
+    if L <= 0.0:
+        return 0.0
+    s_pt = (vx * (qz - az) - vz * (qx - ax)) / L
+    s_or = vx * (0.0 - az) - vz * (0.0 - ax)
+    return -s_pt if s_or > 0.0 else s_pt
+
+
+@njit
+def _inner_extension(psegs, j, vx, vz, band):
+    """Bearing span (rad) by which a return boundary at vertex (vx, vz) of segment j extends inside
+    its last return: a return within ``band`` (the inlier gate) of the face, past its end (on a
+    surface the model lacks, e.g. the wall below an edge that the as-built turns into view), passes
+    for the face; it lies within band * sin(incidence) of the vertex across the beam. Negligible for
+    a triangulation profiler (sigma 0.02 mm); for a 3 mm scanner a few degrees off its axis it is
+    near a beam step."""
+    ux = psegs[j, 2] - psegs[j, 0]
+    uz = psegs[j, 3] - psegs[j, 1]
+    L = math.sqrt(ux * ux + uz * uz)
+    rv = math.sqrt(vx * vx + vz * vz)
+    if L <= 0.0 or rv <= 0.0:
+        return 0.0
+    sin_inc = abs(ux * vx + uz * vz) / (L * rv)
+    return band * sin_inc / rv
 
 
 @njit
@@ -217,9 +260,10 @@ def _returning(psegs, cos_max_inc):
 def _boundary_vertex(psegs, ret, side, beta, tol):
     """The end vertex of a returning face nearest in bearing to ``beta`` where that face stops on
     ``side`` (its other end lies on the other side and no returning face continues from it).
-    Returns (found, x, z)."""
+    Returns (found, x, z, segment index)."""
     m = psegs.shape[0]
     best = 1e300
+    bj = -1
     bx_ = 0.0
     bz_ = 0.0
     found = False
@@ -248,18 +292,20 @@ def _boundary_vertex(psegs, ret, side, beta, tol):
                 best = d
                 bx_ = px_
                 bz_ = pz_
+                bj = j
                 found = True
-    return found, bx_, bz_
+    return found, bx_, bz_, bj
 
 
 @njit
 def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_steps, occl, gate, floor_sd, pfocus,
-              focus_r):
+              focus_r, band, px, pz, behind):
     """Bracket terms at every end of the object's runs of returns (see the module docstring).
 
     bp : (n,) bearings of the object's points, sorted; a run breaks where consecutive inliers are more
-    than ``hole_steps`` beam steps apart, or another object's hit lies between them, or two or more
-    of its own points outside the gate do. An inner run end only constrains a face end within
+    than ``hole_steps`` beam steps apart, or two or more stray points lie between them (other
+    objects' hits, unexplained points, its own points outside the gate; a single one is a range
+    outlier, not a hole in the face). An inner run end only constrains a face end within
     max(2 gate, 5 steps) of it.
     """
     n = bp.shape[0]
@@ -272,6 +318,7 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
     ne = 0
     prev = -1
     cnt = 0
+    kp = 0
     for i in range(n):
         if lab[i] < 0 and lab[i] != -3:
             continue
@@ -283,14 +330,17 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
         else:
             brk = bp[i] - bp[prev] > hole_steps * step
             if not brk:
-                k = np.searchsorted(obo, bp[prev])
-                while k < obo.shape[0] and obo[k] <= bp[prev]:
+                # stray points between two returns: own points outside the gate and other hits
+                # (another object's, or points no object explains). One alone is noise (a range
+                # outlier flagged unexpected); two or more are a stretch where the face is not seen
+                stray = i - prev - 1
+                while kp < obo.shape[0] and obo[kp] <= bp[prev]:
+                    kp += 1  # bp and obo are sorted: one pointer for the whole pass
+                k = kp
+                while k < obo.shape[0] and obo[k] < bp[i] and stray < 2:
+                    stray += 1
                     k += 1
-                if k < obo.shape[0] and obo[k] < bp[i]:
-                    brk = True
-            if not brk and i - prev > 2:
-                # two or more own points outside the gate: a stretch where the model has no face
-                brk = True
+                brk = stray >= 2
             if brk:
                 ends_i[ne] = prev
                 ends_s[ne] = 1
@@ -314,9 +364,14 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
         if abs(nxt) > 1e299:
             continue  # the profile ends here: nothing known beyond
         gap = abs(nxt - last)
-        found, rvx, rvz = _boundary_vertex(psegs, ret, side, last, 1e-9)
+        found, rvx, rvz, jv = _boundary_vertex(psegs, ret, side, last, 1e-9)
         if not found:
             continue
+        # a last return behind its face (by more than ``behind`` mm) may lie on a surface beyond the
+        # edge: the return boundary then lies in [last - ext, last + step] (see _inner_extension)
+        lo = last
+        if _behind_face(psegs, jv, px[idx], pz[idx]) > behind:
+            lo = last - side * _inner_extension(psegs, jv, rvx, rvz, band)
         if pfocus.shape[0] > 0:
             near = False
             for q in range(pfocus.shape[0]):
@@ -342,20 +397,22 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
                         bo_best = bb
                         ovx = px_
                         ovz = pz_
-        orng = math.sqrt(ovx * ovx + ovz * ovz)
+        same = abs(ovx - rvx) <= _SAME_VERTEX_MM and abs(ovz - rvz) <= _SAME_VERTEX_MM
+        only_return = gap > hole_steps * step or (same and gap > 1.5 * step)
+        # the vertex the next hit is compared with: the return boundary when only it is bracketed
+        orng = math.sqrt(rvx * rvx + rvz * rvz) if only_return else math.sqrt(ovx * ovx + ovz * ovz)
         if nr >= 0.0 and nr < orng - max(gate, occl):
-            continue  # the next hit lies in front: an occlusion, not this object's edge
-        same = ovx == rvx and ovz == rvz
-        if gap > hole_steps * step or (same and gap > 1.5 * step):
+            continue  # the next hit lies in front: an occlusion (or its shadow), not this object's edge
+        if only_return:
             # rays beyond returned nothing: only the return boundary is known
-            _bracket_term(Hs, gs, rvx, rvz, last, last + side * step, cx, cz, floor_sd)
+            _bracket_term(Hs, gs, rvx, rvz, lo, last + side * step, cx, cz, floor_sd)
             added += 1
         elif same:
-            _bracket_term(Hs, gs, rvx, rvz, last, nxt, cx, cz, floor_sd)
+            _bracket_term(Hs, gs, rvx, rvz, lo, nxt, cx, cz, floor_sd)
             added += 1
         else:
             d = min(step, gap)
-            _bracket_term(Hs, gs, rvx, rvz, last, last + side * d, cx, cz, floor_sd)
+            _bracket_term(Hs, gs, rvx, rvz, lo, last + side * d, cx, cz, floor_sd)
             _bracket_term(Hs, gs, ovx, ovz, nxt - side * d, nxt, cx, cz, floor_sd)
             added += 2
     return added
@@ -365,12 +422,13 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
 def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus):
     """The whole refinement. fp = [cm x, cm z, x0, z0, th0 rad, sigma^2, gate0, shrink, gate floor,
     max iterations, step tol, cos max incidence, brackets 0/1, beam step rad, hole steps, occlusion mm,
-    lambda, min inliers, rv max, floor sd, focus radius]; focus (k, 2) model points. Returns (x, z, th rad, cov_local (3, 3), cx, cz, n_in,
+    lambda, min inliers, rv max, floor sd, focus radius, edge behind sigmas]; focus (k, 2) model points. Returns (x, z, th rad, cov_local (3, 3), cx, cz, n_in,
     rss, iterations, status) with status 0 ok, 1 too few inliers, 2 singular, 3 undetermined."""
     cmx, cmz, x0, z0, th0, sig2, gate0, shrink, gate_floor = fp[0], fp[1], fp[2], fp[3], fp[4], fp[5], fp[6], fp[7], fp[8]
     max_it, step_tol, cos_max_inc, use_sil, beam_step = int(fp[9]), fp[10], fp[11], fp[12] > 0.5, fp[13]
     hole_steps, occl, lam, min_inl, rv_max, floor_sd = fp[14], fp[15], fp[16], int(fp[17]), fp[18], fp[19]
     focus_r = fp[20]
+    behind = fp[21] * math.sqrt(sig2)
     pfocus = np.empty_like(focus)
     x = x0
     z = z0
@@ -408,7 +466,7 @@ def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus):
                 pfocus[q, 0] = c * focus[q, 0] - s * focus[q, 1] + x
                 pfocus[q, 1] = s * focus[q, 0] + c * focus[q, 1] + z
             _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, beam_step, hole_steps, occl, gate,
-                      floor_sd, pfocus, focus_r)
+                      floor_sd, pfocus, focus_r, gate_floor, px, pz, behind)
         # prior at the start pose: its offset in local coordinates about the centre
         c0 = math.cos(th0)
         s0 = math.sin(th0)
@@ -482,10 +540,18 @@ class PreparedModel:
         self.rv_max = max(float(np.max(np.hypot(verts[:, 0] - self.cm[0], verts[:, 1] - self.cm[1]))), 1.0)
 
 
-def beam_step_of(bearings) -> float:
-    """Median step (rad) between consecutive bearings (n,) of a profile."""
-    b = np.sort(np.asarray(bearings, dtype=np.float64))
-    return float(np.median(np.diff(b))) if len(b) > 2 else 0.0
+def beam_step_of(bearings, presorted: bool = False) -> float:
+    """Median step (rad) between consecutive bearings (n,) of a profile (``presorted``: already in
+    order)."""
+    b = np.asarray(bearings, dtype=np.float64)
+    if len(b) <= 2:
+        return 0.0
+    d = np.diff(b if presorted else np.sort(b))
+    k = len(d) // 2
+    if len(d) % 2:
+        return float(np.partition(d, k)[k])
+    lo, hi = np.partition(d, (k - 1, k))[k - 1:k + 1]
+    return float(0.5 * (lo + hi))  # as np.median: the mean of the two middle steps
 
 
 def refine(lines, points, initial: Pose2D, options: RefineOptions = RefineOptions(), others=None,
@@ -540,13 +606,14 @@ def prior_matrix(prior_sigma) -> np.ndarray:
 
 
 def static_params(options: RefineOptions, focus_radius_mm: float = 10.0) -> np.ndarray:
-    """The kernel's parameter vector (21,) with the per-call slots (model centre, start pose, beam
+    """The kernel's parameter vector (22,) with the per-call slots (model centre, start pose, beam
     step, model radius) left at 0; made once per options and reused."""
     cos_max = 0.0 if options.max_incidence_deg is None else math.cos(math.radians(options.max_incidence_deg))
     return np.array([0.0, 0.0, 0.0, 0.0, 0.0, options.sigma_mm ** 2, options.gate_mm, options.gate_shrink,
                      options.gate_sigmas * options.sigma_mm, options.max_iterations, options.step_tol, cos_max,
                      1.0 if options.silhouettes else 0.0, 0.0, options.hole_steps, options.occlusion_mm,
-                     options.lambda0, options.min_inliers, 0.0, TOL.length_mm, focus_radius_mm])
+                     options.lambda0, options.min_inliers, 0.0, TOL.length_mm, focus_radius_mm,
+                     options.edge_behind_sigmas])
 
 
 def refine_arrays(prep: PreparedModel, px, pz, bp, obo, oro, beam_step: float, initial: Pose2D, fp_static,

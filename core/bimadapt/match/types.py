@@ -163,10 +163,32 @@ class FitResult:
 def point_covariance(pose: Pose2D, covariance, p) -> np.ndarray:
     """(2, 2) covariance (mm^2) of R p + t, the image of model point ``p`` (2,) mm under ``pose``
     whose (3, 3) covariance is over (x mm, z mm, theta deg): first-order propagation."""
-    p = np.asarray(p, dtype=np.float64)
-    Rp = pose.R @ p
-    J = np.array([[1.0, 0.0, -Rp[1] * math.pi / 180.0], [0.0, 1.0, Rp[0] * math.pi / 180.0]])
-    return J @ np.asarray(covariance, dtype=np.float64) @ J.T
+    return apply_poses(pose.as_array(), p, covariance)[1]
+
+
+def apply_poses(poses, points, covariances=None):
+    """Images R p + t of model points under in-plane poses, batched, and (optionally) their
+    first-order covariances.
+
+    poses : (..., 3) (x mm, z mm, theta deg); points : (..., 2) mm (broadcast against poses);
+    covariances : None or (..., 3, 3) over (x, z, theta deg). Returns (..., 2) images and, with
+    covariances, (..., 2, 2) mm^2 (else None).
+    """
+    f = np.asarray(poses, dtype=np.float64)
+    p = np.asarray(points, dtype=np.float64)
+    th = np.radians(f[..., 2])
+    c, s = np.cos(th), np.sin(th)
+    rx = c * p[..., 0] - s * p[..., 1]
+    rz = s * p[..., 0] + c * p[..., 1]
+    img = np.stack([rx + f[..., 0], rz + f[..., 1]], axis=-1)
+    if covariances is None:
+        return img, None
+    C = np.asarray(covariances, dtype=np.float64)
+    J = np.zeros(rx.shape + (2, 3))
+    J[..., 0, 0] = J[..., 1, 1] = 1.0
+    J[..., 0, 2] = -rz * math.pi / 180.0
+    J[..., 1, 2] = rx * math.pi / 180.0
+    return img, np.einsum("...ij,...jk,...lk->...il", J, C, J)
 
 
 def no_fit(method: str, n_points: int, message: str, initial: Pose2D = IDENTITY, evaluations: int = 0) -> FitResult:
