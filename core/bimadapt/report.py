@@ -160,7 +160,7 @@ def _along_joint_figure(joint, perceived, fill_plan):
     for a in axes[3]:
         a.set_xlabel("station s (mm)")
     fig.suptitle("design against perceived along the joint (joint frame: x across, y towards the fill side)")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.05, top=0.95, wspace=0.18, hspace=0.12)  # tight_layout costs a draw
     uri = _png_data_uri(fig)
     plt.close(fig)
     return uri
@@ -190,7 +190,7 @@ def _sections_figure(scan, perceived, picks):
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("sensor z (mm)")
     axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.86, wspace=0.25)
     uri = _png_data_uri(fig)
     plt.close(fig)
     return uri
