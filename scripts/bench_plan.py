@@ -19,6 +19,15 @@ and both, planned with the default planner; then the benchmark plan's position e
 the part E explains (a constant bias in the sensor frame, not removable by smoothing) and the rest.
 
     .venv/bin/python scripts/bench_plan.py --floor
+
+``--pipeline`` instead measures the target "modelling and planning together take a median of <= 1
+ms per profile" on the ten specimen cases of ``bimadapt bench`` (Gocator, one core), robustly
+against a shared machine: each profile's modelling step (what ``pipeline.perceive`` times per
+profile: the matcher's fit) as the best of ``--repeat`` runs, the perceived joint's share (its best
+run over the profiles) and the planning stage per profile (best run over the profiles); printed per
+case with the median of the sums over the valid profiles, as ``bimadapt bench`` reports it.
+
+    taskset -c 1 .venv/bin/python scripts/bench_plan.py --pipeline [--repeat 20]
 """
 
 from __future__ import annotations
@@ -119,15 +128,86 @@ def floor(root):
           f"<= 0.08 mm for {100 * np.mean(e <= 0.08):.0f} % of directions")
 
 
+def pipeline_times(root, repeat: int) -> list[dict]:
+    """Per case: best-of-``repeat`` modelling (per profile), perceived-joint share and planning, ms."""
+    from bimadapt import bench
+    from bimadapt import pipeline as PL
+    from bimadapt.joint.perceive import designed_corners_in_scan_plane
+
+    out = []
+    for case in bench.cases(root):
+        if not case.name.startswith(("specimen/", "specimen-realistic/")):
+            continue
+        scene, joint, spec, run = bench._simulate(case)
+        design = bench._design_scene(case, scene, run.asbuilt)
+        scan, opts = run.sim.scan, PL.PerceptionOptions()
+        views = PL.ExpectedViews(design, joint, spec, opts)
+        matcher = PL._Matcher("default", joint, spec, PL._association_options(opts, spec))
+        prepared, jobs = {}, []
+        for i in range(scan.n_profiles):  # the loop of pipeline.perceive, untimed parts once
+            T = scan.poses[i]
+            model = views.model_at(T)
+            if not all(w in model for w in matcher.ids):
+                continue
+            if id(model) not in prepared:
+                c = designed_corners_in_scan_plane(joint, T)
+                prepared[id(model)] = matcher.prepare(model, {matcher.ids[0]: c[0][None], matcher.ids[1]: c[2][None]})
+            jobs.append((i, prepared[id(model)], scan.profile(i)))
+        fit = np.full(scan.n_profiles, np.inf)
+        for _ in range(repeat):
+            for i, prep, pts in jobs:
+                t0 = time.perf_counter()
+                matcher.fit(prep, pts)
+                fit[i] = min(fit[i], time.perf_counter() - t0)
+        joint_s = []
+        real = PL.perceived_joint
+
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            r = real(*a, **k)
+            joint_s.append(time.perf_counter() - t0)
+            return r
+
+        PL.perceived_joint = timed
+        try:
+            for _ in range(max(1, repeat // 4)):
+                pj = PL.perceive(design, joint, scan, spec=spec)
+        finally:
+            PL.perceived_joint = real
+        plan_s = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            PL.plan(pj, joint)
+            plan_s.append(time.perf_counter() - t0)
+        P = scan.n_profiles
+        valid = run.truth.valid & np.isfinite(fit)
+        share, plan = min(joint_s) / P, min(plan_s) / P
+        out.append({"case": case.name, "model_ms": 1e3 * float(np.median(fit[valid])), "joint_ms": 1e3 * share,
+                    "plan_ms": 1e3 * plan, "total_ms": 1e3 * float(np.median(fit[valid] + share + plan))})
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=20, help="timing repetitions per case")
     ap.add_argument("--window", type=int, default=9, help="Savitzky-Golay window")
     ap.add_argument("--floor", action="store_true", help="the realistic condition's error floor instead")
+    ap.add_argument("--pipeline", action="store_true", help="modelling + planning per profile on the bench's specimens")
     args = ap.parse_args(argv)
     import os
 
     print(f"load average (1, 5, 15 min): {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    if args.pipeline:
+        from pathlib import Path
+
+        rows = pipeline_times(Path(__file__).resolve().parents[1], args.repeat)
+        print(f"{'case':32s} {'model':>7s} {'joint':>7s} {'plan':>7s} {'total':>7s}  "
+              f"ms per profile (best of {args.repeat})")
+        for r in rows:
+            print(f"{r['case']:32s} {r['model_ms']:7.3f} {r['joint_ms']:7.3f} {r['plan_ms']:7.3f} {r['total_ms']:7.3f}"
+                  f"{'' if r['total_ms'] <= 1.0 else '  > 1 ms target'}")
+        print(f"largest total: {max(r['total_ms'] for r in rows):.3f} ms per profile (target <= 1 ms)")
+        return
     if args.floor:
         from pathlib import Path
 

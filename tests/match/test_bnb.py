@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 from bimadapt.match.synthetic import small_problem
@@ -121,3 +123,42 @@ def test_the_python_kernel_equals_the_compiled_one_on_a_free_space_table(rng):
     a = bnb_match(tab, pts, w, o, use_numba=True)
     b = bnb_match(tab, pts, w, o, use_numba=False)
     assert a.pose == b.pose and a.score == b.score and a.evaluations == b.evaluations
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_rotation_runs_cached_cells_give_the_bound_of_the_direct_evaluation(rng, compiled):
+    from bimadapt.match import bnb
+
+    pick = (lambda f: f) if compiled else (lambda f: f.py)
+    for _ in range(10):
+        tab, pts, w, o, _ = _case(rng)
+        angles, A, B, r = bnb.search_grid(tab, pts, w)
+        if len(angles) < 3:
+            continue
+        flat, offs = tab.flat_grids(6)
+        nrot = len(angles)
+        ar = np.radians(angles)
+        px, pz = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+        nx, nz = tab.grid.shape
+        piv, org, h = tab.pivot, tab.grid.origin, tab.cell_mm
+        tree = np.full(4 * nrot + 4, -1, dtype=np.int64)
+        RX, RZ, RE = (np.empty((2 * nrot, len(px)), dtype=np.int64) for _ in range(3))
+        nslot = np.zeros(1, dtype=np.int64)
+        # every run of the bisection tree over the rotations, at several blocks and levels
+        runs = [(0, nrot - 1)]
+        while runs:
+            j0, j1 = runs.pop()
+            if j0 == j1:
+                continue
+            slot = pick(bnb._run_slot)(tree, RX, RZ, RE, nslot, j0, j1, nrot, px, pz, piv[0], piv[1], org[0], org[1],
+                                       h, ar, r)
+            hh, mm = 0.5 * (ar[j1] - ar[j0]), 0.5 * (ar[j1] + ar[j0])
+            for k in (0, 2, 4):
+                a0, b0 = int(rng.integers(-A, A + 1)), int(rng.integers(-B, B + 1))
+                direct = pick(bnb._bound)(flat, offs, nx, nz, px, pz, piv[0], piv[1], org[0], org[1], h, math.cos(mm),
+                                          math.sin(mm), r, math.sin(0.5 * hh), a0, b0, k, len(offs))
+                cached = pick(bnb._bound_cached)(flat, offs, nx, nz, RX, RZ, RE, slot, a0, b0, k, len(offs))
+                assert cached == direct
+            jm = (j0 + j1) // 2
+            runs += [(j0, jm), (jm + 1, j1)]
+        assert nslot[0] <= 2 * nrot  # one slot per run, each filled once

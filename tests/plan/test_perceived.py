@@ -116,3 +116,29 @@ def test_the_sensor_pose_sigma_reaches_the_planner_as_a_common_sigma():
     np.testing.assert_allclose(pp.sigmas[:, :, 0], 0.01, rtol=1e-6)
     np.testing.assert_allclose(pp.sensor_sigmas, 0.05, rtol=1e-3)
     assert np.all(from_perceived_joint(perceived_joint(joint, T, np.zeros((4, 2, 3)), cov, status)).sensor_sigmas < 1e-9)
+
+
+def test_a_subset_holds_what_validating_the_selection_anew_gives(rng):
+    T = sensor_poses([0.0, 2.0, 4.0, 6.0, 8.0])
+    poses = rng.normal(0, 0.1, (5, 2, 3))
+    poses[2, 1, 0] = np.nan
+    pp = PerceivedProfiles(T, DESIGN_XZ, poses, sigmas=rng.uniform(0, 0.1, (5, 2, 3)),
+                           reasons=("", "", "", "perception: gross mismatch", ""), joint_id="J",
+                           sensor_sigmas=rng.uniform(0, 0.1, (5, 2)))
+    for index in (slice(1, 4), np.array([0, 2, 4]), np.array([True, False, True, True, False])):
+        sub = subset(pp, index)
+        idx = np.arange(5)[index]
+        fresh = PerceivedProfiles(pp.T_world_sensor[idx], pp.design_corners[idx], pp.poses[idx], pp.ok[idx],
+                                  pp.sigmas[idx], pp.stations_mm[idx], tuple(pp.reasons[i] for i in idx), "J",
+                                  pp.sensor_sigmas[idx])
+        for name in ("T_world_sensor", "design_corners", "poses", "ok", "sigmas", "stations_mm", "sensor_sigmas"):
+            np.testing.assert_array_equal(getattr(sub, name), getattr(fresh, name))
+        assert sub.reasons == fresh.reasons and sub.joint_id == fresh.joint_id
+
+
+def test_rejecting_a_subset_out_of_station_order():
+    pp = PerceivedProfiles(sensor_poses([0.0, 2.0, 4.0]), DESIGN_XZ, np.zeros((3, 2, 3)))
+    with pytest.raises(ValueError, match="stations_mm"):
+        subset(pp, np.array([2, 0]))
+    with pytest.raises(ValueError, match="index"):
+        subset(pp, slice(3, 3))

@@ -103,3 +103,19 @@ def test_on_the_roll_specimen_the_correction_closes_the_seepage_along_the_joint(
     agg = aggregate(pp)
     nc = correct_nozzle_contact(agg.T_world_gap, agg.corners_world, 8.0)
     assert np.all(nc.roll_deg == 0.0) and np.allclose(nc.seepage_before_mm, 0.0)
+
+
+def test_the_correction_s_heights_and_clearances_are_those_of_the_clearance_model_at_its_rolls():
+    from bimadapt.plan.tool import _rest_height, section_corners, top_directions
+
+    pp, _ = specimen_profiles("roll")
+    agg = aggregate(pp)
+    nc = correct_nozzle_contact(agg.T_world_gap, agg.corners_world, 8.0)
+    sec = section_corners(agg.T_world_gap, agg.corners_world)
+    phi = np.radians(nc.roll_deg)
+    h = _rest_height(sec, 4.0, phi, top_directions(sec))
+    np.testing.assert_array_equal(nc.height_mm, np.where(nc.covered, h, 0.0))
+    np.testing.assert_array_equal(nc.seepage_after_mm, nozzle_clearance(sec, 8.0, nc.roll_deg).seepage)
+    np.testing.assert_array_equal(nc.seepage_before_mm, nozzle_clearance(sec, 8.0).seepage)
+    commanded = nozzle_clearance(sec, 8.0, 0.0, 0.0)
+    np.testing.assert_array_equal(nc.interference_before_mm, np.maximum(commanded.interference, 0.0))

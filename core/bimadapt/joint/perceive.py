@@ -185,41 +185,8 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
     td = designed[:, 2] - designed[:, 0]
     ang = np.degrees(np.arctan2(td[:, 0] * t[:, 1] - td[:, 1] * t[:, 0], np.einsum("pi,pi->p", td, t)))
 
-    flags = np.zeros(P, dtype=np.int64)
-    messages = []
-    pt, ct = joint.process, joint.construction
-    max_rms = checks.max_rms_sigmas * sensor_sigma_mm + checks.rms_floor_mm
-    for i in range(P):
-        why = []
-        if not ok_fit[i].all():
-            flags[i] |= NO_FIT
-            why.append("no fit of " + " and ".join(n for n, okk in zip(("A", "B"), ok_fit[i]) if not okk))
-        else:
-            bad_rms = np.isfinite(rms[i]) & (rms[i] > max_rms)
-            share = np.where(npt[i] > 0, inl[i] / np.maximum(npt[i], 1), 1.0)
-            if bad_rms.any() or (share < checks.min_inlier_share).any():
-                flags[i] |= MISMATCH
-                worst = np.nanmax(rms[i]) if np.isfinite(rms[i]).any() else float("nan")
-                why.append(f"fit residual {worst:.3g} mm / inlier share {share.min():.2f}")
-            # the opening must be a gap: p3 beyond p1 along the designed opening, not closed
-            if not (np.isfinite(geom.width_opening[i]) and t[i] @ td[i] > 0):
-                flags[i] |= MISMATCH
-                why.append("perceived gap closed or inverted")
-            elif geom.width_opening[i] < min_width_mm:
-                flags[i] |= MISMATCH
-                why.append(f"perceived gap {geom.width_opening[i]:.2f} mm, narrower than the sensor resolves "
-                           f"({min_width_mm:.2f} mm): something covers the joint")
-            pos_lim, ang_lim = pt.position_mm.half_width, pt.orientation_deg.half_width
-            cov_ok = np.isfinite(sig_lat[i]) and np.isfinite(sig_ang[i])
-            if cov_ok and (checks.coverage * max(sig_lat[i], sig_dep[i]) > pos_lim or checks.coverage * sig_ang[i] > ang_lim):
-                flags[i] |= UNCERTAIN
-                why.append(f"2-sigma {checks.coverage * max(sig_lat[i], sig_dep[i]):.3g} mm / "
-                           f"{checks.coverage * sig_ang[i]:.3g} deg beyond +-{pos_lim:g} mm / +-{ang_lim:g} deg")
-            if (not ct.gap_width_mm.contains(geom.width_opening[i]) or dev_mm[i] > ct.position_mm.upper
-                    or not ct.angle_deg.contains(ang[i])):
-                flags[i] |= DEVIATION
-                why.append(f"as-built width {geom.width_opening[i]:.2f} mm, offset {dev_mm[i]:.2f} mm, angle {ang[i]:.2f} deg")
-        messages.append("; ".join(why))
+    flags, messages = _flags(joint, checks, sensor_sigma_mm, min_width_mm, ok_fit, rms, inl, npt, geom.width_opening,
+                             np.einsum("pi,pi->p", t, td), sig_lat, sig_dep, sig_ang, dev_mm, ang)
     secs = np.zeros(P) if seconds is None else np.asarray(seconds, dtype=np.float64)
     return PerceivedJoint(
         joint_id=joint.id, method=method, stations_mm=stations, poses=poses, fits=fits, covariances=cov,
@@ -228,3 +195,53 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
         deviation_mm=dev_mm, deviation_deg=ang, flags=flags, messages=tuple(messages), rms_mm=rms,
         inliers=inl, n_points=npt, seconds=secs,
     )
+
+
+def _flags(joint: Joint, checks: PerceptionChecks, sensor_sigma_mm, min_width_mm, ok_fit, rms, inl, npt, width,
+           t_dot_td, sig_lat, sig_dep, sig_ang, dev_mm, ang):
+    """(P,) flags and P messages of ``perceived_joint``: every test on all profiles at once, the
+    message text only where one fails. ok_fit, rms, inl, npt : (P, 2); the others (P,)."""
+    P = len(width)
+    pt, ct = joint.process, joint.construction
+    max_rms = checks.max_rms_sigmas * sensor_sigma_mm + checks.rms_floor_mm
+    fitted = ok_fit.all(axis=1)
+    with np.errstate(invalid="ignore"):
+        bad_rms = np.isfinite(rms) & (rms > max_rms)
+    share = np.where(npt > 0, inl / np.maximum(npt, 1), 1.0)
+    poor = bad_rms.any(axis=1) | (share < checks.min_inlier_share).any(axis=1)
+    # the opening must be a gap: p3 beyond p1 along the designed opening, not closed
+    closed = ~(np.isfinite(width) & (t_dot_td > 0))
+    with np.errstate(invalid="ignore"):
+        narrow = ~closed & (width < min_width_mm)
+        pos_lim, ang_lim = pt.position_mm.half_width, pt.orientation_deg.half_width
+        sig_pos = np.where(sig_dep > sig_lat, sig_dep, sig_lat)  # as max(sig_lat, sig_dep)
+        cov_ok = np.isfinite(sig_lat) & np.isfinite(sig_ang)
+        uncertain = cov_ok & ((checks.coverage * sig_pos > pos_lim) | (checks.coverage * sig_ang > ang_lim))
+        gw, ad = ct.gap_width_mm, ct.angle_deg
+        deviates = (~((gw.lower <= width) & (width <= gw.upper)) | (dev_mm > ct.position_mm.upper)
+                    | ~((ad.lower <= ang) & (ang <= ad.upper)))
+    flags = np.where(fitted, 0, NO_FIT).astype(np.int64)
+    flags |= np.where(fitted & (poor | closed | narrow), MISMATCH, 0)
+    flags |= np.where(fitted & uncertain, UNCERTAIN, 0)
+    flags |= np.where(fitted & deviates, DEVIATION, 0)
+    messages = [""] * P
+    for i in np.flatnonzero(flags):
+        why = []
+        if not fitted[i]:
+            why.append("no fit of " + " and ".join(n for n, okk in zip(("A", "B"), ok_fit[i]) if not okk))
+        else:
+            if poor[i]:
+                worst = np.nanmax(rms[i]) if np.isfinite(rms[i]).any() else float("nan")
+                why.append(f"fit residual {worst:.3g} mm / inlier share {share[i].min():.2f}")
+            if closed[i]:
+                why.append("perceived gap closed or inverted")
+            elif narrow[i]:
+                why.append(f"perceived gap {width[i]:.2f} mm, narrower than the sensor resolves "
+                           f"({min_width_mm:.2f} mm): something covers the joint")
+            if uncertain[i]:
+                why.append(f"2-sigma {checks.coverage * sig_pos[i]:.3g} mm / "
+                           f"{checks.coverage * sig_ang[i]:.3g} deg beyond +-{pos_lim:g} mm / +-{ang_lim:g} deg")
+            if deviates[i]:
+                why.append(f"as-built width {width[i]:.2f} mm, offset {dev_mm[i]:.2f} mm, angle {ang[i]:.2f} deg")
+        messages[int(i)] = "; ".join(why)
+    return flags, messages

@@ -14,12 +14,17 @@ rotation, one translation) the node holds scores at most its bound, so the best-
 heap keyed by bound, ties broken by the
 lexicographically smallest (rotation, a, b)) pops the exact optimum of the exhaustive search in
 ``brute`` first, the same pose as ``brute`` even on ties. Tests check this on seeded problems.
+
+A run of rotations is a node of the bisection tree over the rotations, and every translation block
+of that run looks its points up at the same cells grown by the same e_i: they are computed once per
+run (``_run_slot``) and shared, the same arithmetic as evaluating each node directly (``_bound``).
 """
 
 from __future__ import annotations
 
 import heapq
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -43,10 +48,19 @@ def search_grid(table: PrecomputedTable, points: np.ndarray, window: SearchWindo
     else:
         step = float(angle_step_deg)
     J = int(math.ceil(window.theta_deg / step - 1e-9)) if window.theta_deg > 0 else 0
-    angles = np.linspace(-window.theta_deg, window.theta_deg, 2 * J + 1) if J > 0 else np.zeros(1)
+    angles = _angles(J, float(window.theta_deg))
     A = int(math.floor(window.x_mm / h + 1e-9))
     B = int(math.floor(window.z_mm / h + 1e-9))
     return angles, A, B, r
+
+
+@lru_cache(maxsize=256)
+def _angles(J: int, theta_deg: float) -> np.ndarray:
+    """(2J + 1,) rotations (deg) evenly over [-theta_deg, theta_deg] (read-only; the same for every
+    profile of a table and window, so made once)."""
+    angles = np.linspace(-theta_deg, theta_deg, 2 * J + 1) if J > 0 else np.zeros(1)
+    angles.flags.writeable = False
+    return angles
 
 
 def base_indices(points, pivot, cos_phi: float, sin_phi: float, origin, cell: float):
@@ -86,6 +100,66 @@ def _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, cphi, sphi, 
         v = _window_max(grids_flat, offs[kk], nx, nz, sx, sz, size)
         total += v
     return total
+
+
+@njit
+def _range_cells(RX, RZ, RE, slot, px, pz, pivx, pivz, ox, oz, h, cphi, sphi, rr, sin_half):
+    """Cells and growths e_i of a rotation run at its central angle, once per run (the same
+    arithmetic as ``_bound``): the run's children over translations reuse them."""
+    for i in range(px.shape[0]):
+        dx = px[i] - pivx
+        dz = pz[i] - pivz
+        ux = cphi * dx - sphi * dz + pivx
+        uz = sphi * dx + cphi * dz + pivz
+        RX[slot, i] = int(math.floor((ux - ox) / h))
+        RZ[slot, i] = int(math.floor((uz - oz) / h))
+        e = 0
+        if sin_half > 0.0:
+            e = int(math.ceil(2.0 * rr[i] * sin_half / h * (1.0 + 1e-9) + 1e-9))
+        RE[slot, i] = e
+
+
+@njit
+def _bound_cached(grids_flat, offs, nx, nz, RX, RZ, RE, slot, a0, b0, k, nlev):
+    """``_bound`` of a rotation run from its cells in ``slot`` (``_range_cells``)."""
+    total = 0
+    size0 = 1 << k
+    for i in range(RX.shape[1]):
+        e = RE[slot, i]
+        size = size0 + 2 * e
+        kk = k
+        while (1 << kk) < size:
+            kk += 1
+        if kk >= nlev:
+            kk = nlev - 1
+        sx = RX[slot, i] + a0 - e
+        sz = RZ[slot, i] + b0 - e
+        if sx + size - 1 < 0 or sx >= nx or sz + size - 1 < 0 or sz >= nz:
+            continue
+        total += _window_max(grids_flat, offs[kk], nx, nz, sx, sz, size)
+    return total
+
+
+@njit
+def _run_slot(tree, RX, RZ, RE, nslot, j0, j1, nrot, px, pz, pivx, pivz, ox, oz, h, anglesr, rr):
+    """The cache slot of rotation run [j0, j1] (a node of the bisection tree over the rotations,
+    found by descending from the root), filled on first use. nslot : (1,) slots in use."""
+    lo, hi, node = 0, nrot - 1, 1
+    while lo != j0 or hi != j1:
+        jm = (lo + hi) // 2
+        if j1 <= jm:
+            hi, node = jm, 2 * node
+        else:
+            lo, node = jm + 1, 2 * node + 1
+    if tree[node] < 0:
+        slot = nslot[0]
+        nslot[0] += 1
+        hh = 0.5 * (anglesr[j1] - anglesr[j0])
+        mm = 0.5 * (anglesr[j1] + anglesr[j0])
+        _range_cells(RX, RZ, RE, slot, px, pz, pivx, pivz, ox, oz, h, math.cos(mm), math.sin(mm), rr,
+                     math.sin(0.5 * hh))
+        tree[node] = slot
+    return tree[node]
 
 
 @njit
@@ -147,6 +221,12 @@ def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
     IX = np.empty((nrot_, px.shape[0]), dtype=np.int64)
     IZ = np.empty((nrot_, px.shape[0]), dtype=np.int64)
     have = np.zeros(nrot_, dtype=np.bool_)
+    # rotation runs: their cells and growths, computed once per run (a node of the bisection tree)
+    tree = np.full(4 * nrot_ + 4, -1, dtype=np.int64)
+    RX = np.empty((2 * nrot_, px.shape[0]), dtype=np.int64)
+    RZ = np.empty((2 * nrot_, px.shape[0]), dtype=np.int64)
+    RE = np.empty((2 * nrot_, px.shape[0]), dtype=np.int64)
+    nslot = np.zeros(1, dtype=np.int64)
     NA = 2 * A + 1
     NB = 2 * B + 1
     nrot = cosv.shape[0]
@@ -161,9 +241,12 @@ def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
     j0, j1 = 0, nrot - 1
     half = 0.5 * (anglesr[j1] - anglesr[j0])
     mid = 0.5 * (anglesr[j1] + anglesr[j0])
-    bnd = _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, math.cos(mid), math.sin(mid), rr,
-                 math.sin(0.5 * half), -A, -B, K, nlev) if j0 != j1 else \
-        _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, cosv[0], sinv[0], rr, 0.0, -A, -B, K, nlev)
+    if j0 != j1:
+        slot = _run_slot(tree, RX, RZ, RE, nslot, j0, j1, nrot, px, pz, pivx, pivz, ox, oz, h, anglesr, rr)
+        bnd = _bound_cached(grids_flat, offs, nx, nz, RX, RZ, RE, slot, -A, -B, K, nlev)
+    else:
+        bnd = _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, cosv[0], sinv[0], rr, 0.0, -A, -B, K,
+                     nlev)
     evals += 1
     if bnd >= min_score:
         heapq.heappush(heap, (np.int64(-bnd), np.int64(0), np.int64(j0), np.int64(j1), np.int64(-A), np.int64(-B),
@@ -189,22 +272,17 @@ def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
                     _rot_cells(IX, IZ, have, c0, px, pz, pivx, pivz, ox, oz, h, cosv, sinv)
                     b = _bound_rot(grids_flat, offs, nx, nz, IX, IZ, c0, a0, b0, k)
                 else:
-                    hh = 0.5 * (anglesr[c1] - anglesr[c0])
-                    mm = 0.5 * (anglesr[c1] + anglesr[c0])
-                    b = _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, math.cos(mm), math.sin(mm), rr,
-                               math.sin(0.5 * hh), a0, b0, k, nlev)
+                    slot = _run_slot(tree, RX, RZ, RE, nslot, c0, c1, nrot, px, pz, pivx, pivz, ox, oz, h, anglesr, rr)
+                    b = _bound_cached(grids_flat, offs, nx, nz, RX, RZ, RE, slot, a0, b0, k, nlev)
                 evals += 1
                 if b >= min_score:
                     kk = c0 * NA * NB + (a0 + A) * NB + (b0 + B)
                     heapq.heappush(heap, (np.int64(-b), np.int64(kk), np.int64(c0), np.int64(c1), a0, b0, k))
         else:
             hs = 1 << (k - 1)
-            if j0 == j1:
-                cp, sp, sh = cosv[j0], sinv[j0], 0.0
-            else:
-                hh = 0.5 * (anglesr[j1] - anglesr[j0])
-                mm = 0.5 * (anglesr[j1] + anglesr[j0])
-                cp, sp, sh = math.cos(mm), math.sin(mm), math.sin(0.5 * hh)
+            slot = -1
+            if j0 != j1:
+                slot = _run_slot(tree, RX, RZ, RE, nslot, j0, j1, nrot, px, pz, pivx, pivz, ox, oz, h, anglesr, rr)
             for da in (0, hs):
                 for db in (0, hs):
                     ca = a0 + da
@@ -215,8 +293,7 @@ def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
                         _rot_cells(IX, IZ, have, j0, px, pz, pivx, pivz, ox, oz, h, cosv, sinv)
                         b = _bound_rot(grids_flat, offs, nx, nz, IX, IZ, j0, ca, cb, k - 1)
                     else:
-                        b = _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, cp, sp, rr, sh, ca, cb,
-                                   k - 1, nlev)
+                        b = _bound_cached(grids_flat, offs, nx, nz, RX, RZ, RE, slot, ca, cb, k - 1, nlev)
                     evals += 1
                     if b >= min_score:
                         kk = j0 * NA * NB + (ca + A) * NB + (cb + B)

@@ -219,11 +219,18 @@ def subset(profiles: PerceivedProfiles, index) -> PerceivedProfiles:
     idx = np.arange(profiles.n)[index]
     if idx.size == 0:
         raise ValueError("index: selects no profile")
-    return PerceivedProfiles(
-        profiles.T_world_sensor[idx], profiles.design_corners[idx], profiles.poses[idx], profiles.ok[idx],
-        profiles.sigmas[idx], profiles.stations_mm[idx], tuple(profiles.reasons[i] for i in idx), profiles.joint_id,
-        profiles.sensor_sigmas[idx],
-    )
+    s = profiles.stations_mm[idx]
+    if len(s) > 1 and np.any(np.diff(s) <= TOL.length_mm):
+        raise ValueError("stations_mm: must increase strictly along the joint (index: keep the station order)")
+    # a selection of validated profiles in station order is valid: no second validation
+    out = object.__new__(PerceivedProfiles)
+    for name, value in (("T_world_sensor", profiles.T_world_sensor[idx]),
+                        ("design_corners", profiles.design_corners[idx]), ("poses", profiles.poses[idx]),
+                        ("ok", profiles.ok[idx]), ("sigmas", profiles.sigmas[idx]), ("stations_mm", s),
+                        ("reasons", tuple(profiles.reasons[i] for i in idx)), ("joint_id", profiles.joint_id),
+                        ("sensor_sigmas", profiles.sensor_sigmas[idx])):
+        object.__setattr__(out, name, value)
+    return out
 
 
 def from_perceived_joint(pj, flag_uncertain: bool = False) -> PerceivedProfiles:

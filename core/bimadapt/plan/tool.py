@@ -168,8 +168,9 @@ def nozzle_clearance(sec, nozzle_width_mm: float, roll_deg=0.0, height_mm=None) 
     return _clearance(sec, 0.5 * nozzle_width_mm, phi, height_mm)
 
 
-def _clearance(sec, half, phi, height_mm, tops=None):
-    # phi : (N,) rad, or (N, G) for a grid of rolls per waypoint; tops: top_directions(sec) if known
+def _surface_tops(sec, half, phi, tops=None):
+    """Per face roll: (top, hiA, covA, hiB, covB), the highest surface point under the face and each
+    side's highest point and coverage (``_side_heights``); phi (N,) or (N, G) rad."""
     grid = phi.ndim == 2
     cos, sin = np.cos(phi), np.sin(phi)
     uA, uB = tops if tops is not None else top_directions(sec)
@@ -178,13 +179,23 @@ def _clearance(sec, half, phi, height_mm, tops=None):
     _, hiA, covA = _side_heights(p1, uA, cos, sin, half)
     _, hiB, covB = _side_heights(p3, uB, cos, sin, half)
     top = np.fmax(np.where(covA, hiA, -np.inf), np.where(covB, hiB, -np.inf))
+    return top, hiA, covA, hiB, covB
+
+
+def _clearance_at(surf, h):
+    """Clearance of the face at height h (broadcast to the rolls) over ``_surface_tops`` ``surf``."""
+    top, hiA, covA, hiB, covB = surf
+    return Clearance(top - h, np.where(covA, h - hiA, np.nan), np.where(covB, h - hiB, np.nan))
+
+
+def _clearance(sec, half, phi, height_mm, tops=None):
+    # phi : (N,) rad, or (N, G) for a grid of rolls per waypoint; tops: top_directions(sec) if known
+    surf = _surface_tops(sec, half, phi, tops)
     if height_mm is None:
-        h = np.maximum(top, 0.0)
+        h = np.maximum(surf[0], 0.0)
     else:
         h = np.broadcast_to(np.asarray(height_mm, dtype=np.float64), phi.shape)
-    gap_a = np.where(covA, h - hiA, np.nan)
-    gap_b = np.where(covB, h - hiB, np.nan)
-    return Clearance(top - h, gap_a, gap_b)
+    return _clearance_at(surf, h)
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,8 +237,10 @@ def correct_nozzle_contact(T_world_gap, corners_world, nozzle_width_mm: float, m
         raise ValueError(f"nozzle_width_mm: expected > 0, got {nozzle_width_mm}")
     N = len(sec)
     tops = top_directions(sec)
-    before = _clearance(sec, half, np.zeros(N), None, tops)
-    commanded = _clearance(sec, half, np.zeros(N), np.zeros(N), tops)
+    # the seed's pose (roll 0): resting (before) and through the corners (commanded), one surface pass
+    surf0 = _surface_tops(sec, half, np.zeros(N), tops)
+    before = _clearance_at(surf0, np.maximum(surf0[0], 0.0))
+    commanded = _clearance_at(surf0, np.zeros(N))
     covered = np.isfinite(before.gap_a) & np.isfinite(before.gap_b)
 
     # only a waypoint that seeps at the seed's pose can improve (seepage >= 0): search those alone
@@ -248,11 +261,16 @@ def correct_nozzle_contact(T_world_gap, corners_world, nozzle_width_mm: float, m
         p = search(np.zeros(len(todo)), max_roll_deg, 0.5)
         p = search(p, 0.5, 0.02)
         phi[todo] = search(p, 0.02, resolution_deg)
-    after = _clearance(sec, half, np.radians(phi), None, tops)
+    searched = phi
+    surf = _surface_tops(sec, half, np.radians(phi), tops)
+    after = _clearance_at(surf, np.maximum(surf[0], 0.0))
     improves = covered & (after.seepage < before.seepage - 1e-9)
     phi = np.where(improves, phi, 0.0)
-    after = _clearance(sec, half, np.radians(phi), None, tops)
-    h = np.where(covered, _rest_height(sec, half, np.radians(phi), tops), 0.0)
+    if not np.array_equal(phi, searched):  # a roll fell back to 0: its surfaces change
+        surf = _surface_tops(sec, half, np.radians(phi), tops)
+        after = _clearance_at(surf, np.maximum(surf[0], 0.0))
+    # the resting height (_rest_height): the interference of the face at height 0, floored at 0
+    h = np.where(covered, np.maximum(surf[0] - np.zeros(N), 0.0), 0.0)
     # T_gap Rz(phi) Trans(0, h, 0): roll about g, then lift along the rolled tool axis
     c, s = np.cos(np.radians(phi)), np.sin(np.radians(phi))
     M = np.zeros((N, 4, 4))
