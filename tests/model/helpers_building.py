@@ -207,6 +207,8 @@ class _Builder:
         # byte-reproducible: api use cases that keep sets, random GlobalIds and the time stamp
         for rel in self.f.by_type("IfcRelDefinesByType") + self.f.by_type("IfcRelAggregates"):
             rel.RelatedObjects = sorted(rel.RelatedObjects, key=lambda e: e.id())
+        for ua in self.f.by_type("IfcUnitAssignment"):  # api.unit.assign_unit keeps a set too
+            ua.Units = sorted(ua.Units, key=lambda e: e.id())
         from bimadapt.model.ifc import deterministic_guid
 
         renamed = {}
