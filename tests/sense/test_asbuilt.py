@@ -260,11 +260,21 @@ def test_the_door_frame_lofts_the_designed_sections_with_a_deviated_gap():
     assert len(ab.stations_mm) == 103
 
 
-def test_a_door_frame_corner_that_is_not_a_section_vertex_is_refused():
+def test_a_door_frame_corner_off_the_section_boundary_is_refused():
     args = door_args()
-    args["design_corners"] = args["design_corners"] + [[0, 0], [0, 0], [0.5, 0], [0, 0]]
-    with pytest.raises(GeometryError, match="section 'casing' p3"):
+    args["design_corners"] = args["design_corners"] + [[0, 0], [0, 0], [0.5, 0.5], [0, 0]]
+    with pytest.raises(GeometryError, match="section 'casing' p3.*not on the section's boundary"):
         door_frame(**args)
+
+
+def test_a_door_frame_corner_on_a_face_becomes_a_vertex_as_a_tee_joint_needs():
+    args = door_args(mount=None, b_shift_mm=(0.0, 0.0), b_lift_mm=(0.0, 0.0), b_bow_mm=0.0)
+    args["design_corners"] = args["design_corners"] + [[0, 0], [0, 5.0], [0, 0], [0, 0]]  # p2 mid-face of the jamb
+    ab = door_frame(**args)
+    assert_watertight(ab)
+    local = transform_points(invert(ab.T_world_joint), ab.truth_at([100.0]).corners[0])
+    np.testing.assert_allclose(local[1, :2], [-2.0, -15.0], atol=1e-9)
+    assert len(ab.params["sections"]["jamb"]) == len(jamb()) + 1
 
 
 def test_the_arbitrary_object_sits_at_its_four_poses_in_front_of_the_board():

@@ -969,11 +969,21 @@ def random_joint(
 
 
 def _corner_vertex(poly, point, what):
+    """(poly, i): the index of ``point`` among the closed polyline's vertices. A corner that lies on
+    an edge (a tee's or a lap's corner on a workpiece's face) is inserted there as a vertex."""
     d = np.linalg.norm(poly - point, axis=1)
     i = int(np.argmin(d))
-    if d[i] > TOL.merge_mm:
-        raise GeometryError(f"{what}: designed corner {np.round(point, 4).tolist()} is not a vertex of the section (nearest {d[i]:.4g} mm away)")
-    return i
+    if d[i] <= TOL.merge_mm:
+        return poly, i
+    a, b = poly, np.roll(poly, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    off = np.linalg.norm(a + t[:, None] * ab - point, axis=1)
+    k = int(np.argmin(off))
+    if off[k] > TOL.merge_mm:
+        raise GeometryError(f"{what}: designed corner {np.round(point, 4).tolist()} is not on the section's boundary "
+                            f"(nearest {off[k]:.4g} mm away)")
+    return np.insert(poly, k + 1, point, axis=0), k + 1
 
 
 def door_frame(
@@ -1019,8 +1029,11 @@ def door_frame(
         if np.linalg.norm(p[0] - p[-1]) <= TOL.merge_mm:
             p = p[:-1]
         polys[k] = p
-    ia = [_corner_vertex(polys[a_id], dc[i], f"section '{a_id}' p{i + 1}") for i in (0, 1)]
-    ib = [_corner_vertex(polys[b_id], dc[i], f"section '{b_id}' p{i + 1}") for i in (2, 3)]
+    for wid, corners in ((a_id, (0, 1)), (b_id, (2, 3))):
+        for i in corners:  # insert first, then index: an insertion shifts the later vertices
+            polys[wid], _ = _corner_vertex(polys[wid], dc[i], f"section '{wid}' p{i + 1}")
+    ia = [_corner_vertex(polys[a_id], dc[i], f"section '{a_id}' p{i + 1}")[1] for i in (0, 1)]
+    ib = [_corner_vertex(polys[b_id], dc[i], f"section '{b_id}' p{i + 1}")[1] for i in (2, 3)]
     if mount is None:
         T_mount = np.eye(4)
     elif isinstance(mount, str):
