@@ -14,3 +14,14 @@ def test_the_demo_adapts_the_left_right_specimen_and_writes_a_program_and_a_repo
     for name in ("expected_view.png", "joint.csv", "plan.json", "result.3dm", "specimen_butt_joint.result.ifc",
                  "left-right.npz", "left-right.truth.json"):
         assert (tmp_path / name).is_file(), name
+
+
+def test_a_demo_on_a_tee_joint_runs_and_says_why_profiles_are_not_usable(tmp_path):
+    # today a tee seen straight down leaves the flange's lateral position unobservable, so no profile
+    # is usable: the demo must say why, not crash
+    root = Path(__file__).resolve().parents[1]
+    summary = run_demo(tmp_path, model=root / "ifc_samples" / "tee_square.ifc", as_built="door-frame")
+    line = next(x for x in summary["lines"] if x.startswith("perceived"))
+    if line.startswith("perceived 0/"):
+        assert summary["refused"] and "no fit" in line, line
+    assert (tmp_path / "report.html").is_file()

@@ -29,6 +29,14 @@ def _max_turn_deg(fill_plan, joint) -> float:
     return float(np.degrees(np.arccos(np.clip(g @ joint.direction, -1.0, 1.0))).max())
 
 
+def _first_reasons(pj, n: int = 2) -> str:
+    """The most frequent reasons why profiles were not usable, e.g. 'no fit (80); mismatch (21)'."""
+    from collections import Counter
+
+    c = Counter(m for m, ok in zip(pj.messages, pj.ok) if not ok and m)
+    return "; ".join(f"{m} ({k})" for m, k in c.most_common(n))
+
+
 def run_demo(out_dir, model=None, joint_id=None, sensor: str = "gocator2350", as_built: str = "left-right",
              condition: str = "realistic", seed: int = 1, progress=None) -> dict:
     """Run the demo; returns a summary dict (``lines`` holds the human-readable summary)."""
@@ -83,9 +91,10 @@ def run_demo(out_dir, model=None, joint_id=None, sensor: str = "gocator2350", as
         f"picture   {png}",
         f"as-built  {as_built} ({condition}, seed {seed}): {run.sim.scan.n_profiles} profiles, {run.sim.scan.n_points} points"
         f" -> {scan_path}",
-        f"perceived {int(pj.ok.sum())}/{pj.n_profiles} profiles, width {np.nanmin(pj.geometry.width_opening):.2f}-"
-        f"{np.nanmax(pj.geometry.width_opening):.2f} mm, gap centre up to {np.nanmax(pj.deviation_mm[pj.ok]):.2f} mm "
-        f"and the path up to {_max_turn_deg(fp, joint):.1f} deg off the design",
+        (f"perceived {int(pj.ok.sum())}/{pj.n_profiles} profiles, width {np.nanmin(pj.geometry.width_opening[pj.ok]):.2f}-"
+         f"{np.nanmax(pj.geometry.width_opening[pj.ok]):.2f} mm, gap centre up to {np.nanmax(pj.deviation_mm[pj.ok]):.2f} mm "
+         f"and the path up to {_max_turn_deg(fp, joint):.1f} deg off the design" if pj.ok.any() else
+         f"perceived 0/{pj.n_profiles} profiles: " + (_first_reasons(pj) or "no usable fit")),
         f"plan      {int(np.sum(fp.ok))} waypoints, {fp.length_mm:.1f} mm, {fp.volume_mm3:.0f} mm3 of filler, "
         f"{fp.duration_s:.1f} s; construction tolerances "
         f"{'met' if res.quality['construction_tolerances_met'] else 'not met (a quality verdict)'}",
