@@ -181,3 +181,78 @@ def test_a_far_hit_across_an_empty_gap_does_not_occlude_an_edge_whose_wall_is_mo
         fit = refine(walled, pts, Pose2D(rng.normal(0, 0.5), rng.normal(0, 0.5), 0.0), SCANNER, others=others)
         assert fit.ok, fit.message
         assert abs(fit.pose.apply(edge[None])[0, 0] - edge[0]) < 2.0
+
+
+# A tee seen from above (seed Table 3.1's tee, designed equivalent): workpiece A, a web 20 mm wide
+# whose top face lies 100 mm nearer than workpiece B, a plate whose edge faces the web across a 4 mm
+# gap. B's top face runs out of the field of view, so its lateral position rests on that one edge.
+TEE_STEP_DEG, TEE_SIGMA = 0.03, 0.02
+TEE = RefineOptions(sigma_mm=TEE_SIGMA, gate_mm=1.0, max_incidence_deg=80.0)
+
+
+def _tee_scan(rng, web_right=-2.0, plate_left=2.0):
+    """Points of the plate (n, 2) and of the web (k, 2), the plate's model, the web's model (its top
+    face) and the plate's true edge (2,); every ray at bearing k * step + a seeded sub-step offset."""
+    from bimadapt.match.synthetic import raycast
+
+    web = np.array([[web_right - 20.0, 520.0], [web_right - 20.0, 400.0], [web_right, 400.0], [web_right, 520.0]])
+    plate = np.array([[plate_left, 520.0], [plate_left, 500.0], [plate_left + 300.0, 500.0]])
+    b = (np.arange(-100, 200) + rng.uniform(-0.5, 0.5)) * TEE_STEP_DEG
+    hits = raycast(b, [web, plate], max_incidence_deg=80.0)
+    hits = hits[np.all(np.isfinite(hits), axis=1)]
+    r = np.hypot(hits[:, 0], hits[:, 1])
+    pts = hits * ((r + rng.normal(0, TEE_SIGMA, len(r))) / r)[:, None]
+    mine = hits[:, 1] > 450.0
+    plate_model = [np.array([[plate_left, 500.0], [plate_left + 300.0, 500.0]])]
+    web_model = [np.array([[web_right - 20.0, 400.0], [web_right, 400.0]])]
+    return pts[mine], pts[~mine], plate_model, web_model, np.array([plate_left, 500.0])
+
+
+def test_a_nearer_hit_several_empty_rays_beyond_an_edge_does_not_occlude_it(rng):
+    # the rays between the plate's last return and the web's top came back empty: at the plate's
+    # depth they met nothing (the web's top, as modelled, does not cross the first of them), so the
+    # plate's edge is bracketed and its lateral position is known
+    errs = []
+    for _ in range(10):
+        pts, web_pts, plate, web, edge = _tee_scan(rng)
+        start = Pose2D(rng.normal(0, 0.3), rng.normal(0, 0.3), 0.0)
+        fit = refine(plate, pts, start, TEE, others=web_pts, blockers=web)
+        assert fit.ok, fit.message
+        errs.append(fit.pose.apply(edge[None])[0, 0] - edge[0])
+        # without the other objects' model the nearer hit counts as an occluder: no edge, no fit
+        assert refine(plate, pts, start, TEE, others=web_pts).status == "no fit"
+    step_mm = 500.0 * np.radians(TEE_STEP_DEG)
+    assert np.max(np.abs(errs)) < step_mm, errs
+
+
+def test_a_nearer_hit_on_the_adjacent_ray_still_occludes_the_edge(rng):
+    # the web overhangs the plate's edge: the plate's returns stop where the web's shadow begins, the
+    # next hit (the web's top) lies on the adjacent ray, and that end is not the plate's edge
+    for _ in range(5):
+        pts, web_pts, plate, web, edge = _tee_scan(rng, web_right=6.0)
+        fit = refine(plate, pts, Pose2D(), TEE, others=web_pts, blockers=web)
+        assert fit.status == "no fit" and "degenerate" in fit.message, fit
+
+
+def test_a_modelled_object_crossing_the_first_empty_ray_still_occludes_the_edge(rng):
+    # the same empty rays, but the web as modelled reaches over the plate's edge in front of it (a
+    # face the profiler sees at grazing incidence, so returns nothing): the edge may be hidden
+    for _ in range(5):
+        pts, web_pts, plate, web, edge = _tee_scan(rng)
+        grazing = [web[0], np.array([[-2.0, 400.0], [3.5, 499.0]])]
+        start = Pose2D(rng.normal(0, 0.3), rng.normal(0, 0.3), 0.0)
+        fit = refine(plate, pts, start, TEE, others=web_pts, blockers=grazing)
+        plain = refine(plate, pts, start, TEE, others=web_pts)  # every nearer hit occludes
+        seen = refine(plate, pts, start, TEE, others=web_pts, blockers=web)
+        assert fit.status == plain.status and (not fit.ok or fit.pose == plain.pose), (fit, plain)
+        assert seen.ok and (not fit.ok or fit.pose != seen.pose)
+
+
+def test_the_python_refinement_equals_the_compiled_one_with_blockers(rng):
+    pts, web_pts, plate, web, edge = _tee_scan(rng)
+    start = Pose2D(0.2, -0.1, 0.05)
+    a = refine(plate, pts, start, TEE, others=web_pts, blockers=web, use_numba=True)
+    b = refine(plate, pts, start, TEE, others=web_pts, blockers=web, use_numba=False)
+    assert a.ok and b.ok
+    assert np.allclose(a.pose.as_array(), b.pose.as_array(), atol=1e-9)
+    assert np.allclose(a.covariance, b.covariance, rtol=1e-6)

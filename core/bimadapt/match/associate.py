@@ -10,12 +10,15 @@
    limited to a fraction of the designed gap (so that one workpiece's model cannot take the other's
    points): the refinement from the scene pose, and when that fails or leaves the window the exact
    branch and bound in the window then the refinement (``workpiece_search='bnb'`` always searches).
-   The refinement brackets the workpiece's edges against every other point of the profile.
+   The refinement brackets the workpiece's edges against every other point of the profile, with the
+   other objects' expected edges at the scene pose telling a nearer object's hit beyond empty rays
+   (no occlusion) from an occluder (``refine._occluded``).
 
 The scene's refinement brackets the edges of its runs of returns too (a gap's two edges), and its
 table scores free space negatively (``free_space``): the lateral position of a scene of flat faces
 rests on its gap, which a likelihood field alone barely sees. Pass the joint's designed corners as
-``focus`` so that only face ends near them are bracketed.
+``focus`` so that only face ends near them are bracketed; a corner with no visible face end near it
+(a tee's web, a lap's lower plate) focuses on the workpiece's nearest visible face end.
 
 Each workpiece has 3 DOF per profile (x, z, theta), so a two-workpiece gap model has 6. Lifting to
 3D: a model point p (x, z) maps to the world as T_world_sensor @ [x', 0, z', 1] with (x', z') =
@@ -40,7 +43,7 @@ from ._jit import njit
 from .lookup import SCORE_MAX, PrecomputedTable, SceneTables, build_precomputed, build_scene_tables
 from .options import AssociationOptions
 from .refine import PreparedModel, beam_step_of, prior_matrix, refine, refine_arrays, static_params
-from .types import IDENTITY, FitResult, Pose2D, SearchWindow, check_model, check_points, no_fit
+from .types import IDENTITY, FitResult, Pose2D, SearchWindow, check_model, check_points, model_segments, no_fit
 
 _ZERO33 = np.zeros((3, 3))
 
@@ -145,13 +148,38 @@ def prepare_scene(model, workpieces=None, gap_mm: float | None = None,
     prepared["no_focus"] = np.zeros((0, 2))
     for w in wps:
         prepared[("lines", w)] = PreparedModel(model[w])
+        # the other objects' expected edges: what may occlude this workpiece's edges (refine._occluded)
+        prepared[("blockers", w)] = model_segments([np.asarray(pl, dtype=np.float64) for o in ids if o != w
+                                                    for pl in model[o]])
     if focus is not None:
         for w, pts_ in focus.items():
             if w not in model:
                 raise ValueError(f"focus: {w!r} is not an object of the model")
-            prepared[("focus", w)] = np.asarray(pts_, dtype=np.float64).reshape(-1, 2)
+            prepared[("focus", w)] = _visible_focus(np.asarray(pts_, dtype=np.float64).reshape(-1, 2), model[w],
+                                                    options.focus_radius_mm)
         prepared["scene_focus"] = np.vstack([prepared[("focus", w)] for w in focus])
     return SceneModel(model, ids, wps, gap, tables, wt, options, prepared)
+
+
+def _visible_focus(focus: np.ndarray, lines, radius_mm: float) -> np.ndarray:
+    """Focus points (k, 2) mm with, for each one farther than ``radius_mm`` from every vertex of the
+    workpiece's expected visible edges ``lines``, the nearest such vertex added.
+
+    A joint corner that is no vertex of what the sensor sees has no face end near it: a tee's web
+    (its corner lies on the web's side, below the visible top face), a lap's lower plate (its corner
+    lies mid-face, beside the upper plate's edge). The nearest visible face end is then the evidence
+    of that workpiece's position at the joint: the web top's edge above the corner; for the lap, the
+    end of the lower plate's visible face where the upper plate's edge stands on it (its own ends lie
+    outside the field of view, so its position along that face is seen only there).
+    """
+    if len(lines) == 0 or len(focus) == 0:
+        return focus
+    verts = np.vstack([np.asarray(pl, dtype=np.float64).reshape(-1, 2) for pl in lines])
+    d = np.hypot(focus[:, None, 0] - verts[None, :, 0], focus[:, None, 1] - verts[None, :, 1])  # (k, v)
+    far = d.min(axis=1) > radius_mm
+    if not far.any():
+        return focus
+    return np.vstack([focus, verts[np.argmin(d[far], axis=1)]])
 
 
 def voxel_filter(points: np.ndarray, voxel_mm: float) -> np.ndarray:
@@ -278,6 +306,14 @@ def fit_scene(scene: SceneModel, points, initial: Pose2D = IDENTITY, window: Sea
                      inliers=fine.inliers, rms_mm=fine.rms_mm)
 
 
+def _posed_segments(segs: np.ndarray, pose: Pose2D) -> np.ndarray:
+    """(k, 4) segments mapped by ``pose`` (contiguous)."""
+    if len(segs) == 0:
+        return np.zeros((0, 4))
+    a, b = pose.apply(segs[:, :2]), pose.apply(segs[:, 2:])
+    return np.ascontiguousarray(np.hstack([a, b]))
+
+
 def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_step: float | None = None,
                   others_sorted: bool = False, _arrays=None) -> FitResult:
     """Re-register one workpiece on its own points (n, 2) mm around the scene pose ``around``, in a
@@ -291,15 +327,19 @@ def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_s
     half = win.x_mm
     table: PrecomputedTable = scene.workpiece_tables[wid]
     pr = scene.prepared
+    # the other objects where the scene fit put them: a nearer hit of theirs beyond an edge occludes
+    # it only if their geometry crosses the first empty ray in front of the edge
+    blockers = _posed_segments(pr[("blockers", wid)], around)
 
     def refine_from(start: Pose2D) -> FitResult:
         if _arrays is None:
+            bl = [np.vstack([s[:2], s[2:]]) for s in blockers]
             return refine(pr[("lines", wid)], points, start, pr["wp_refine"], others=others, method=str(wid),
                           beam_step=beam_step, others_sorted=others_sorted, focus=pr.get(("focus", wid)),
-                          focus_radius_mm=o.focus_radius_mm)
+                          focus_radius_mm=o.focus_radius_mm, blockers=bl)
         px, pz, bp, obo, oro = _arrays
         return refine_arrays(pr[("lines", wid)], px, pz, bp, obo, oro, beam_step, start, pr["wp_fp"], _ZERO33,
-                             pr.get(("focus", wid), pr["no_focus"]), str(wid))
+                             pr.get(("focus", wid), pr["no_focus"]), str(wid), blockers=blockers)
 
     def in_window(fit: FitResult) -> bool:
         # the correction fit o around^-1, applied to the table's pivot c: how far c moved

@@ -26,7 +26,10 @@ lacks (the wall below it, turned into view by the as-built) passing for the face
 the bracket then reaches inside the last return by the bearing span of such returns,
 gate_sigmas * sigma * sin(incidence) across the beam (``_inner_extension``). An end where the
 profile stops is left out, one whose next hit lies in front of the bracketed vertex (an occluder or
-its shadow) too, and with ``focus`` points (the joint's corners) every end farther than
+its shadow) too, unless that hit lies several empty rays away, is explained by another object's
+expected edges (``blockers``) and those edges do not cross the first empty ray in front of the vertex:
+that ray returned nothing, so it reached the vertex's depth unobstructed (a tee's plate edge beside
+the web, whose top is 100 mm nearer; ``_occluded``), and with ``focus`` points (the joint's corners) every end farther than
 ``focus_radius_mm`` from them (a far edge that is not as designed). Points past the end of a face
 are returns for the brackets but pull on nothing: the model has no face there.
 
@@ -298,8 +301,64 @@ def _boundary_vertex(psegs, ret, side, beta, tol):
 
 
 @njit
+def _ray_blocked(bsegs, beta, rng):
+    """True when the ray at bearing ``beta`` (rad) meets a segment of ``bsegs`` (k, 4), mm, nearer
+    than ``rng`` mm."""
+    dx = math.sin(beta)
+    dz = math.cos(beta)
+    for j in range(bsegs.shape[0]):
+        ax, az = bsegs[j, 0], bsegs[j, 1]
+        vx, vz = bsegs[j, 2] - ax, bsegs[j, 3] - az
+        den = dx * vz - dz * vx
+        if abs(den) < 1e-15:
+            continue  # parallel to the ray
+        t = (ax * vz - az * vx) / den  # range along the ray
+        u = (ax * dz - az * dx) / den  # position along the segment
+        if 0.0 <= u <= 1.0 and 0.0 < t < rng:
+            return True
+    return False
+
+
+@njit
+def _explained(bsegs, qx, qz, tol):
+    """True when point (qx, qz) lies within ``tol`` mm of a segment of ``bsegs`` (k, 4)."""
+    for j in range(bsegs.shape[0]):
+        ax, az = bsegs[j, 0], bsegs[j, 1]
+        vx, vz = bsegs[j, 2] - ax, bsegs[j, 3] - az
+        L2 = vx * vx + vz * vz
+        if L2 <= 0.0:
+            continue
+        u = ((qx - ax) * vx + (qz - az) * vz) / L2
+        u = min(max(u, 0.0), 1.0)
+        if (qx - ax - u * vx) ** 2 + (qz - az - u * vz) ** 2 <= tol * tol:
+            return True
+    return False
+
+
+@njit
+def _occluded(bsegs, last, side, step, nxt, nr, orng, tol):
+    """Whether a next hit (bearing ``nxt`` rad, range ``nr`` mm) nearer than the bracketed vertex
+    (range ``orng``) occludes the end at return ``last`` (bearing, rad) on ``side``.
+
+    On the adjacent ray (within 1.5 beam steps), or when it is not a return of a modelled object
+    (``bsegs`` (k, 4), posed, within ``tol`` of none of them: an unexpected occluder whose silent
+    grazing faces are unknown), it does. Otherwise the first ray past the end, last + side * step,
+    returned nothing: it met no face at less than grazing incidence. It was blocked before the
+    vertex's depth only if the other objects' expected geometry crosses it nearer than the vertex;
+    if not, it reached the vertex's depth unobstructed and the end is the object's own edge.
+    """
+    if abs(nxt - last) <= 1.5 * step or bsegs.shape[0] == 0:
+        return True
+    nx_ = nr * math.sin(nxt)
+    nz_ = nr * math.cos(nxt)
+    if not _explained(bsegs, nx_, nz_, tol):
+        return True
+    return _ray_blocked(bsegs, last + side * step, orng - tol)
+
+
+@njit
 def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_steps, occl, gate, floor_sd, pfocus,
-              focus_r, band, px, pz, behind):
+              focus_r, band, px, pz, behind, bsegs):
     """Bracket terms at every end of the object's runs of returns (see the module docstring).
 
     bp : (n,) bearings of the object's points, sorted; a run breaks where consecutive inliers are more
@@ -307,6 +366,9 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
     objects' hits, unexplained points, its own points outside the gate; a single one is a range
     outlier, not a hole in the face). An inner run end only constrains a face end within
     max(2 gate, 5 steps) of it.
+    bsegs : (k, 4) the other objects' expected visible edges, posed (mm), or (0, 4): a nearer next hit
+    that they explain, several empty rays beyond the end, does not occlude when the first empty ray
+    meets none of them before the bracketed vertex (see ``_occluded``).
     """
     n = bp.shape[0]
     if step <= 0.0:
@@ -402,7 +464,8 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
         # the vertex the next hit is compared with: the return boundary when only it is bracketed
         orng = math.sqrt(rvx * rvx + rvz * rvz) if only_return else math.sqrt(ovx * ovx + ovz * ovz)
         if nr >= 0.0 and nr < orng - max(gate, occl):
-            continue  # the next hit lies in front: an occlusion (or its shadow), not this object's edge
+            if _occluded(bsegs, last, side, step, nxt, nr, orng, max(gate, occl)):
+                continue  # the next hit lies in front: an occlusion (or its shadow), not this object's edge
         if only_return:
             # rays beyond returned nothing: only the return boundary is known
             _bracket_term(Hs, gs, rvx, rvz, lo, last + side * step, cx, cz, floor_sd)
@@ -419,10 +482,11 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
 
 
 @njit
-def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus):
+def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus, bsegs):
     """The whole refinement. fp = [cm x, cm z, x0, z0, th0 rad, sigma^2, gate0, shrink, gate floor,
     max iterations, step tol, cos max incidence, brackets 0/1, beam step rad, hole steps, occlusion mm,
-    lambda, min inliers, rv max, floor sd, focus radius, edge behind sigmas]; focus (k, 2) model points. Returns (x, z, th rad, cov_local (3, 3), cx, cz, n_in,
+    lambda, min inliers, rv max, floor sd, focus radius, edge behind sigmas]; focus (k, 2) model points;
+    bsegs (k, 4) the other objects' posed expected edges (see ``_occluded``). Returns (x, z, th rad, cov_local (3, 3), cx, cz, n_in,
     rss, iterations, status) with status 0 ok, 1 too few inliers, 2 singular, 3 undetermined."""
     cmx, cmz, x0, z0, th0, sig2, gate0, shrink, gate_floor = fp[0], fp[1], fp[2], fp[3], fp[4], fp[5], fp[6], fp[7], fp[8]
     max_it, step_tol, cos_max_inc, use_sil, beam_step = int(fp[9]), fp[10], fp[11], fp[12] > 0.5, fp[13]
@@ -466,7 +530,7 @@ def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus):
                 pfocus[q, 0] = c * focus[q, 0] - s * focus[q, 1] + x
                 pfocus[q, 1] = s * focus[q, 0] + c * focus[q, 1] + z
             _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, beam_step, hole_steps, occl, gate,
-                      floor_sd, pfocus, focus_r, gate_floor, px, pz, behind)
+                      floor_sd, pfocus, focus_r, gate_floor, px, pz, behind, bsegs)
         # prior at the start pose: its offset in local coordinates about the centre
         c0 = math.cos(th0)
         s0 = math.sin(th0)
@@ -556,7 +620,7 @@ def beam_step_of(bearings, presorted: bool = False) -> float:
 
 def refine(lines, points, initial: Pose2D, options: RefineOptions = RefineOptions(), others=None,
            use_numba: bool = True, method: str = "refine", prior_sigma=None, beam_step: float | None = None,
-           others_sorted: bool = False, focus=None, focus_radius_mm: float = 10.0) -> FitResult:
+           others_sorted: bool = False, focus=None, focus_radius_mm: float = 10.0, blockers=None) -> FitResult:
     """Refine the pose mapping a model onto data.
 
     lines : list of (k, 2) float polylines, mm, the model's expected visible edges (design frame), or
@@ -570,6 +634,10 @@ def refine(lines, points, initial: Pose2D, options: RefineOptions = RefineOption
     focus : None, or (k, 2) model points (mm, design frame; e.g. the joint's corners): the edge
         brackets then act only on face ends within ``focus_radius_mm`` of them, so that a workpiece
         whose far edge is not as designed (a block of another width) cannot drag the joint's edge.
+    blockers : None, or list of (k, 2) float polylines, mm, sensor plane: the other objects' expected
+        visible edges at the scene pose. A nearer hit that they explain, lying several empty rays
+        beyond an end, then occludes that end only if the first empty ray meets them in front of the
+        bracketed vertex; None = every nearer next hit occludes.
     Returns a FitResult with covariance (3, 3) over (x mm, z mm, theta deg); status 'no fit' when
     fewer than ``min_inliers`` points lie within the gate or the pose is not determined.
     """
@@ -593,8 +661,10 @@ def refine(lines, points, initial: Pose2D, options: RefineOptions = RefineOption
         beam_step = beam_step_of(bp)
     P = prior_matrix(prior_sigma)
     foc = np.zeros((0, 2)) if focus is None else np.ascontiguousarray(np.asarray(focus, dtype=np.float64).reshape(-1, 2))
+    bl = np.zeros((0, 4)) if blockers is None else np.ascontiguousarray(
+        model_segments([np.asarray(l, dtype=np.float64) for l in blockers]))
     return refine_arrays(prep, px, pz, bp, obo, oro, beam_step, initial, static_params(options, focus_radius_mm), P,
-                         foc, method, use_numba)
+                         foc, method, use_numba, bl)
 
 
 def prior_matrix(prior_sigma) -> np.ndarray:
@@ -617,12 +687,13 @@ def static_params(options: RefineOptions, focus_radius_mm: float = 10.0) -> np.n
 
 
 def refine_arrays(prep: PreparedModel, px, pz, bp, obo, oro, beam_step: float, initial: Pose2D, fp_static,
-                  P, focus, method: str = "refine", use_numba: bool = True) -> FitResult:
+                  P, focus, method: str = "refine", use_numba: bool = True, blockers=None) -> FitResult:
     """``refine`` on prepared arrays, for callers that run it per profile (no checks, no copies).
 
     px, pz, bp : (n,) contiguous float64 x, z (mm) and bearings (rad) of the object's points in
     bearing order; obo, oro : (k,) bearings (rad, sorted) and ranges (mm) of the profile's other points;
-    fp_static : ``static_params(options)``; P : ``prior_matrix``; focus : (q, 2) model points.
+    fp_static : ``static_params(options)``; P : ``prior_matrix``; focus : (q, 2) model points;
+    blockers : None or (k, 4) contiguous float64 segments, mm, the other objects' posed expected edges.
     """
     n = px.shape[0]
     min_inl = int(fp_static[17])
@@ -632,7 +703,8 @@ def refine_arrays(prep: PreparedModel, px, pz, bp, obo, oro, beam_step: float, i
     fp[0], fp[1], fp[2], fp[3], fp[4] = prep.cm[0], prep.cm[1], initial.x, initial.z, math.radians(initial.theta)
     fp[13], fp[18] = beam_step, prep.rv_max
     kern = _refine_kernel if use_numba else _refine_kernel.py
-    x, z, th, cov_local, cx, cz, n_in, rss, it, status = kern(px, pz, bp, obo, oro, prep.segs, P, fp, focus)
+    bl = _NO_SEGS if blockers is None else blockers
+    x, z, th, cov_local, cx, cz, n_in, rss, it, status = kern(px, pz, bp, obo, oro, prep.segs, P, fp, focus, bl)
     if status == 1:
         return no_fit(method, n, f"{n_in} inliers within the gate, fewer than {min_inl}", initial)
     if status == 2:
@@ -648,6 +720,7 @@ def refine_arrays(prep: PreparedModel, px, pz, bp, obo, oro, beam_step: float, i
 
 
 _ZERO33 = np.zeros((3, 3))
+_NO_SEGS = np.zeros((0, 4))
 
 
 def normal_equations_numpy(points, segs, centre, gate, max_incidence_deg=None):
