@@ -16,12 +16,19 @@ def test_the_demo_adapts_the_left_right_specimen_and_writes_a_program_and_a_repo
         assert (tmp_path / name).is_file(), name
 
 
-def test_a_demo_on_a_tee_joint_runs_and_says_why_profiles_are_not_usable(tmp_path):
-    # today a tee seen straight down leaves the flange's lateral position unobservable, so no profile
-    # is usable: the demo must say why, not crash
+def test_the_demo_runs_on_a_tee_joint_with_the_models_own_sections(tmp_path):
     root = Path(__file__).resolve().parents[1]
     summary = run_demo(tmp_path, model=root / "ifc_samples" / "tee_square.ifc", as_built="door-frame")
     line = next(x for x in summary["lines"] if x.startswith("perceived"))
-    if line.startswith("perceived 0/"):
-        assert summary["refused"] and "no fit" in line, line
+    usable, total = map(int, line.split()[1].split("/"))
+    assert usable >= 0.9 * total, line
     assert (tmp_path / "report.html").is_file()
+
+
+def test_a_demo_without_a_usable_profile_says_why_instead_of_failing(tmp_path):
+    # a tee model scanned over the butt specimen's as-built: nothing there is the designed tee
+    root = Path(__file__).resolve().parents[1]
+    summary = run_demo(tmp_path, model=root / "ifc_samples" / "tee_square.ifc", as_built="straight")
+    line = next(x for x in summary["lines"] if x.startswith("perceived"))
+    assert line.startswith("perceived 0/") and "no fit" in line, line
+    assert summary["refused"]
