@@ -23,6 +23,7 @@ def test_the_cases_follow_the_dissertation_protocols():
     for n in ("straight", "left-right", "up-down", "roll", "narrow-wide"):
         for fam in ("specimen", "specimen-realistic", "specimen-background", "specimen-cable"):
             assert f"{fam}/{n}" in names
+    assert {"model/tee_square", "model/lap_square"} <= set(names)
 
 
 def test_a_record_holds_every_documented_key():

@@ -29,6 +29,8 @@ from .frames import invert
 
 SPECIMENS = ("straight", "left-right", "up-down", "roll", "narrow-wide")
 METHODS = ("default", "seed-grcsm", "mrcsm", "cicp", "icp")
+MODEL_JOINTS = ("butt_square", "tee_square", "lap_square", "tee_flare", "lap_bevel", "door_casing_joint")
+"""Sample models whose joints the bench perceives with the door-frame as-built (case family model/)."""
 SLOW = {"seed-grcsm": 10, "mrcsm": 10, "cicp": 10, "icp": 15}
 """Baselines too slow for every profile run on a seeded subsample of this many profiles per case."""
 
@@ -71,6 +73,12 @@ def cases(root: Path, quick: bool = False) -> list[Case]:
         out.append(Case(f"specimen-cable/{n}", "ideal", spec_model,
                         {"generator": n, "params": {"seed": 400 + i}, "modifiers": [{"type": "cable"}]},
                         "gocator2350", seed=400 + i))
+    # the joint kinds of seed Table 3.1 beyond the butt specimens, as the models' own sections deviated
+    # (the door-frame as-built), realistic condition: tee and lap corners lie on hidden faces
+    models = MODEL_JOINTS[:2] if quick else MODEL_JOINTS
+    for i, m in enumerate(models):
+        out.append(Case(f"model/{m}", "realistic", str(root / "ifc_samples" / f"{m}.ifc"), "door-frame", "gocator2350",
+                        seed=500 + i))
     return out
 
 
