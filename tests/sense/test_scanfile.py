@@ -190,6 +190,13 @@ def test_rejecting_a_pickled_object_array(tmp_path):
         read_scan(save_raw(tmp_path / "p.npz", **a))
 
 
+def test_a_file_that_is_not_a_zip_archive_is_named_as_not_a_scan(tmp_path):
+    p = tmp_path / "junk.npz"
+    p.write_text("junk")
+    with pytest.raises(ScanFileError, match=r"junk\.npz: not an \.npz scan \(not a zip archive\)"):
+        read_scan(p)
+
+
 def test_rejecting_a_non_rigid_pose_names_the_profile(tmp_path):
     scan = make_scan(np.random.default_rng(11), with_optional=False)
     a = raw_arrays(scan)

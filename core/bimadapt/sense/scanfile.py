@@ -346,6 +346,9 @@ def read_scan(path) -> Scan:
     where = str(path)
     if not path.is_file():
         raise ScanFileError(f"{where}: no such scan file")
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"PK\x03\x04":  # np.load takes anything else for a pickle
+            raise ScanFileError(f"{where}: not an .npz scan (not a zip archive)")
     try:
         with np.load(path, allow_pickle=False) as z:
             names = set(z.files)
