@@ -3,7 +3,7 @@
 The sections come from scripts/sample_profiles.py (authored with build123d); the embedded metadata
 is the dissertation's caulking set-up (seed 4.3.6, 4.4): DAP Alex acrylic latex caulk at
 631 mm^3/g, 239 mm^3/s at 12.5 psi through the 2.4 mm inner nozzle (4.5 mm^2) inside the 8 mm outer
-nozzle. Tolerances are sample choices, scaled to each gap (see ``tolerances_for``).
+nozzle. Tolerances are sample choices, scaled to each gap (see ``bimadapt.model.scene.default_tolerances``).
 Deterministic: fixed GUIDs and time stamps, so a regeneration is byte-identical.
 
     .venv/bin/python scripts/make_samples.py            # regenerate into the repository
@@ -16,7 +16,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -25,31 +24,11 @@ from sample_profiles import all_samples  # noqa: E402
 
 from bimadapt.frames import make_pose  # noqa: E402
 from bimadapt.model.ifc import ElementDesign, JointDesign, read_ifc, write_ifc  # noqa: E402
-from bimadapt.model.scene import (  # noqa: E402
-    Bound,
-    ConstructionTolerances,
-    Dispenser,
-    FillSpec,
-    Joint,
-    ProcessTolerances,
-    Uncertainties,
-)
+from bimadapt.model.scene import Joint, Uncertainties, default_fill, default_tolerances  # noqa: E402
 from bimadapt.model.usd import write_usd  # noqa: E402
 
 ROOT = HERE.parent
-CAULK = dict(material="DAP Alex Painter's acrylic latex caulk", specific_volume_mm3_g=631.0)
-DISPENSER = Dispenser(flowrate_mm3_s=239.0, nozzle_outer_width_mm=8.0, orifice_area_mm2=4.5)
 IFC4X3_ALSO = ("specimen_butt_joint",)
-
-
-def tolerances_for(gap_mm: float) -> tuple[ProcessTolerances, ConstructionTolerances]:
-    """Process: the nozzle within +-1 mm (a quarter of a 4 mm gap, at most 2 mm) and +-5 deg of the joint,
-    fill volume within +-15 %. Construction: the gap width within +-25 % of its design, the joint within
-    +-3 mm and +-2 deg of its designed place."""
-    pos = min(2.0, max(0.5, 0.25 * gap_mm))
-    process = ProcessTolerances(Bound(-pos, pos), Bound(-5.0, 5.0), Bound(-15.0, 15.0))
-    construction = ConstructionTolerances(Bound(0.75 * gap_mm, 1.25 * gap_mm), Bound(-3.0, 3.0), Bound(-2.0, 2.0))
-    return process, construction
 
 
 def designs(spec):
@@ -63,11 +42,8 @@ def designs(spec):
             predefined_type="USERDEFINED" if prof.element_type == "IfcBuildingElementProxy" else None,
             object_type="WORKPIECE" if prof.element_type == "IfcBuildingElementProxy" else None,
         ))
-    process, construction = tolerances_for(spec.gap_width_mm)
-    fill = FillSpec(
-        work_type="caulking", profile="flush", depth_to_width=0.5, dispenser=DISPENSER,
-        T_gap_tool=np.eye(4), sensor_step_mm=spec.sensor_step_mm, **CAULK,
-    )
+    process, construction = default_tolerances(spec.gap_width_mm)
+    fill = default_fill(spec.sensor_step_mm)
     joint = Joint(
         id="", name=f"{spec.name} joint", kind=spec.kind, preparation=spec.preparation,
         workpiece_a=spec.workpiece_a, workpiece_b=spec.workpiece_b,

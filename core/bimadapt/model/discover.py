@@ -48,15 +48,7 @@ from ..tolerance import TOL
 from . import schema as S
 from .ifc import add_joint, deterministic_guid, open_ifc, tessellate_elements
 from .metadata import check_joint
-from .scene import (
-    Bound,
-    ConstructionTolerances,
-    Dispenser,
-    FillSpec,
-    Joint,
-    ProcessTolerances,
-    Uncertainties,
-)
+from .scene import FillSpec, Joint, Uncertainties, default_fill, default_tolerances
 
 NAMESPACE = "discover"
 # elements that never take part in a joint (movable leaves, voids, non-physical), but still obstruct
@@ -65,28 +57,6 @@ AXIS_LABEL_DEG = 0.01  # a fill direction this close to a world axis is labelled
 RECTANGULAR = 0.98  # a strip filling less of its rectangle than this is flagged as irregular
 _NO_GEOMETRY = ("IfcOpeningElement", "IfcVirtualElement", "IfcAnnotation", "IfcSpace", "IfcSpatialElement",
                 "IfcFeatureElementSubtraction")
-
-
-def default_fill() -> FillSpec:
-    """The dissertation's caulking set-up (seed 4.3.6, 4.4): DAP Alex acrylic latex caulk at 631 mm^3/g,
-    239 mm^3/s through the 2.4 mm inner nozzle (4.5 mm^2) inside the 8 mm outer nozzle, flush profile,
-    depth/width 0.5, tool at the gap frame, a profile every 2 mm."""
-    return FillSpec(
-        work_type="caulking", profile="flush", depth_to_width=0.5,
-        material="DAP Alex Painter's acrylic latex caulk", specific_volume_mm3_g=631.0,
-        dispenser=Dispenser(flowrate_mm3_s=239.0, nozzle_outer_width_mm=8.0, orifice_area_mm2=4.5),
-        T_gap_tool=np.eye(4), sensor_step_mm=2.0,
-    )
-
-
-def default_tolerances(gap_mm: float) -> tuple[ProcessTolerances, ConstructionTolerances]:
-    """The samples' rule (scripts/make_samples.py): process: the nozzle within +-(gap/4, clipped to
-    0.5..2 mm) and +-5 deg of the joint, fill volume within +-15 %; construction: the gap width within
-    +-25 % of its design, the joint within +-3 mm and +-2 deg of its designed place."""
-    pos = min(2.0, max(0.5, 0.25 * gap_mm))
-    process = ProcessTolerances(Bound(-pos, pos), Bound(-5.0, 5.0), Bound(-15.0, 15.0))
-    construction = ConstructionTolerances(Bound(0.75 * gap_mm, 1.25 * gap_mm), Bound(-3.0, 3.0), Bound(-2.0, 2.0))
-    return process, construction
 
 
 @dataclass(frozen=True)

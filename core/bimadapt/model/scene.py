@@ -146,6 +146,29 @@ class FillSpec:
     task_name: str = ""
 
 
+def default_fill(sensor_step_mm: float = 2.0) -> FillSpec:
+    """The dissertation's caulking set-up (seed 4.3.6, 4.4): DAP Alex acrylic latex caulk at 631 mm^3/g,
+    239 mm^3/s through the 2.4 mm inner nozzle (4.5 mm^2) inside the 8 mm outer nozzle, flush profile,
+    depth/width 0.5, tool at the gap frame, a profile every ``sensor_step_mm``."""
+    return FillSpec(
+        work_type="caulking", profile="flush", depth_to_width=0.5,
+        material="DAP Alex Painter's acrylic latex caulk", specific_volume_mm3_g=631.0,
+        dispenser=Dispenser(flowrate_mm3_s=239.0, nozzle_outer_width_mm=8.0, orifice_area_mm2=4.5),
+        T_gap_tool=np.eye(4), sensor_step_mm=sensor_step_mm,
+    )
+
+
+def default_tolerances(gap_mm: float) -> tuple[ProcessTolerances, ConstructionTolerances]:
+    """Tolerances scaled to a gap of ``gap_mm`` (the samples' and discovery's choice). Process: the
+    nozzle within +-(gap/4, clipped to 0.5..2 mm) and +-5 deg of the joint, fill volume within +-15 %.
+    Construction: the gap width within +-25 % of its design, the joint within +-3 mm and +-2 deg of its
+    designed place."""
+    pos = min(2.0, max(0.5, 0.25 * gap_mm))
+    process = ProcessTolerances(Bound(-pos, pos), Bound(-5.0, 5.0), Bound(-15.0, 15.0))
+    construction = ConstructionTolerances(Bound(0.75 * gap_mm, 1.25 * gap_mm), Bound(-3.0, 3.0), Bound(-2.0, 2.0))
+    return process, construction
+
+
 @dataclass(frozen=True, eq=False)
 class Workpiece:
     """An object with geometry: a joint's workpiece or a background object.
