@@ -310,14 +310,13 @@ def adapt(model, joint=None, scan=None, out_dir=None, cell=None, force: bool = F
     geometry) and "inputs" (what export_krl needs to write the program again).
     """
     from . import adapt as run_adapt
-    from . import load_model, write_text
+    from . import write_text
 
     for nm, v in (("scan", scan), ("out_dir", out_dir)):
         if v is None:
             raise ValueError(f"{nm}: required")
-    scene = load_model(model)
-    j = scene.joint(joint) if joint else scene.only_joint()
-    res = run_adapt(model, j.id, scan, out_dir, cell_path=cell, force=bool(force))
+    res = run_adapt(model, joint, scan, out_dir, cell_path=cell, force=bool(force))
+    scene, j = res.scene, res.joint
     krl = [str(Path(p).resolve()) for p in res.files.get("krl", [])]
     out = Path(out_dir)
     files = {"report": _abs(res.files["report.html"]),

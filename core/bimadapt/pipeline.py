@@ -270,7 +270,8 @@ def plan(perceived: PerceivedJoint, joint: Joint, cell=None, calibrations=None):
 
 @dataclass(frozen=True, eq=False)
 class AdaptResult:
-    """What ``adapt`` did: the perceived joint, the plan, the verdicts and the files written."""
+    """What ``adapt`` did: the perceived joint, the plan, the verdicts, the files written, and the
+    model's scene and joint it worked on."""
 
     perceived: PerceivedJoint
     plan: object
@@ -278,6 +279,8 @@ class AdaptResult:
     quality: dict
     files: dict
     seconds: dict
+    scene: Scene | None = None
+    joint: Joint | None = None
 
     @property
     def refused(self) -> bool:
@@ -423,7 +426,7 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
                       for r in fp.table_rows()],
     }
     files["plan.json"] = write_text(out / "plan.json", json.dumps(_finite(summary), indent=1, allow_nan=False) + "\n")
-    return AdaptResult(pj, fp, tuple(refusals), quality, files, t)
+    return AdaptResult(pj, fp, tuple(refusals), quality, files, t, scene, joint)
 
 
 def _finite(v):
