@@ -117,7 +117,7 @@ def test_the_marker_pose_command_writes_a_row_per_image_and_marker(tmp_path):
     import cv2
 
     from bimadapt.localize.camera import save_camera
-    from bimadapt.localize.pose import marker_pose
+    from bimadapt.localize.commands import marker_pose
 
     m = single_tag("stick", 3, 584.0)
     T = make_pose(rot_x(180.0) @ rot_y(30.0), [0.0, 0.0, 4000.0])
@@ -194,7 +194,7 @@ def test_the_mirrored_pose_reflects_the_normal_about_the_line_of_sight():
 
 def test_two_markers_of_one_name_are_refused(tmp_path):
     from bimadapt.localize.errors import MarkerSpecError
-    from bimadapt.localize.pose import marker_pose
+    from bimadapt.localize.commands import marker_pose
 
     with pytest.raises(MarkerSpecError, match="'stick'"):
         marker_pose(CAM, ["stick:id=3,size=584", "stick:id=4,size=584"], [], tmp_path / "p.csv")
@@ -203,7 +203,7 @@ def test_two_markers_of_one_name_are_refused(tmp_path):
 def test_unrelated_stills_are_not_resolved_by_the_previous_image(tmp_path):
     import cv2
 
-    from bimadapt.localize.pose import marker_pose
+    from bimadapt.localize.commands import marker_pose
 
     m = single_tag("t", 3, 584.0)
     T = make_pose(rot_x(180.0) @ rot_y(1.0), [0.0, 0.0, 7600.0])

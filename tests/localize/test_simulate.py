@@ -3,7 +3,7 @@ import csv
 import numpy as np
 
 from bimadapt.localize.simulate import Scenario, SimulationOptions, simulate
-from bimadapt.localize.track import track
+from bimadapt.localize.commands import track
 
 
 def test_random_poses_keep_the_working_distances_and_are_seeded():

@@ -15,7 +15,8 @@ from bimadapt.localize.rig import RigCamera, RigMarker
 from bimadapt.localize.simulate import Scenario, SimulationOptions
 from bimadapt.localize.site import load_site
 from bimadapt.localize.tags import single_tag
-from bimadapt.localize.track import FrameInput, Tracker, calibrate_mapping, track
+from bimadapt.localize.commands import calibrate_mapping, track
+from bimadapt.localize.track import FrameInput, Tracker
 
 ROOT = Path(__file__).resolve().parents[2]
 SITE = ROOT / "ifc_samples" / "sites" / "trench_site.ifc"
@@ -152,7 +153,7 @@ def test_calibrating_the_mapping_from_a_rendered_sweep(tmp_path):
 
 def test_frames_come_from_a_video_for_a_one_camera_rig(board_scene, tmp_path):
     from bimadapt.localize.errors import ImageError
-    from bimadapt.localize.track import read_frames
+    from bimadapt.localize.commands import read_frames
 
     _, rig, frames = board_scene
     path = tmp_path / "clip.avi"

@@ -246,7 +246,7 @@ def _write_frames(frames, folder: Path, prefix: str, manifest: Path, truth: Path
         tru.append({"frame": f.frame, "x_mm": f"{T[0, 3]:.3f}", "y_mm": f"{T[1, 3]:.3f}", "z_mm": f"{T[2, 3]:.3f}",
                     "stroke_mm": f"{f.pose.stroke_mm:.3f}", "swing_deg": f"{f.pose.swing_deg:.3f}", "boom_deg": f"{f.pose.boom_deg:.3f}",
                     "stick_deg": f"{f.pose.stick_deg:.3f}", "distance_mm": f"{f.distance_mm:.1f}", "yaw_deg": f"{f.yaw_deg:.2f}"})
-    from .track import write_csv
+    from .commands import write_csv
 
     write_csv(manifest, man, ("frame", "camera", "image", "stroke_mm"))
     if truth is not None:
@@ -264,7 +264,7 @@ def simulate(out_dir, options: SimulationOptions = SimulationOptions()) -> dict:
     OUT/frames/ + OUT/frames.csv (random poses) and OUT/truth.csv (tooth position per frame, site
     frame). Returns the paths and the mapping's calibration residual.
     """
-    from .track import calibrate_mapping
+    from .commands import calibrate_mapping
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import CellFileError
 from ..frames import invert, pose_from_xyzabc, pose_to_xyzabc
-from ..sense.profiler import PRESETS, ProfilerSpec
+from ..hardware.profiler import PRESETS, ProfilerSpec
 
 FORMAT = "bimadapt-cell"
 VERSION = 1
@@ -179,7 +179,7 @@ class Robot:
     speed_at_100_percent_mm_s: the speed-percentage calibration (seed Fig 4.13: 205 mm/s).
     home: the HOME position, E6AXIS A1..A6 in deg (required on the dispenser's robot: its programs
     start and end there). load: the payload ($LOAD; required on the dispenser's robot).
-    kinematics: a packaged robot model (bimadapt.execute.kinematics.ROBOTS) or a URDF path; ''
+    kinematics: a packaged robot model (bimadapt.hardware.robot.ROBOTS) or a URDF path; ''
     means none (no reach check).
     """
 
@@ -531,7 +531,7 @@ def _home(rd: _Reader, r: dict, path: str) -> tuple | None:
     rd.only(h, full, _HOME)
     q = tuple(rd.number(h, k, full, bounds=(-360.0, 360.0)) for k in _HOME)
     if r.get("kinematics") in _robot_names():
-        from ..execute.kinematics import load_robot
+        from ..hardware.robot import load_robot
 
         m = load_robot(r["kinematics"])
         for i, k in enumerate(_HOME):
@@ -572,7 +572,7 @@ _PAYLOAD_KG = {"kuka_kr120_r2700_2": 120.0}
 
 
 def _robot_names() -> tuple:
-    from ..execute.kinematics import ROBOTS
+    from ..hardware.robot import ROBOTS
 
     return tuple(ROBOTS)
 
