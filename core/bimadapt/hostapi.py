@@ -350,12 +350,10 @@ def adapt(model, joint=None, scan=None, out_dir=None, cell=None, force: bool = F
 
 
 def _read_json(path: Path, what: str) -> dict:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise HostRequestError(f"{path}: no {what} (is out_dir an adapt output folder?)") from None
-    except (OSError, ValueError) as exc:
-        raise HostRequestError(f"{path}: not a readable {what}: {exc}") from None
+    from .jsonio import read_json
+
+    return read_json(path, HostRequestError, missing=f"{{path}}: no {what} (is out_dir an adapt output folder?)",
+                     unreadable=f"{{path}}: not a readable {what}: {{exc}}")
 
 
 def export_krl(out_dir, target_dir, name=None) -> dict:

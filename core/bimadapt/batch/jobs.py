@@ -139,10 +139,12 @@ def created_for(*paths) -> str:
 
 def read_manifest(out_dir) -> dict | None:
     """The job folder's manifest as a dict, or None when missing or unreadable."""
-    p = Path(out_dir) / MANIFEST
+    from ..errors import OutputError
+    from ..jsonio import read_json
+
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        doc = read_json(Path(out_dir) / MANIFEST, OutputError)
+    except OutputError:
         return None
     return doc if isinstance(doc, dict) and doc.get("format") == MANIFEST_FORMAT else None
 

@@ -130,5 +130,9 @@ def write_batch_bcf(out_dir, rows) -> Path | None:
 
 
 def read_summary(path) -> dict:
-    """The JSON summary as a dict."""
-    return json.loads(Path(path).read_text(encoding="utf-8"))
+    """The JSON summary as a dict; OutputError naming the file when it is missing or not one."""
+    from ..errors import OutputError
+    from ..jsonio import read_json
+
+    return read_json(path, OutputError, missing="{path}: no batch summary",
+                     unreadable="{path}: not a readable batch summary ({exc})", not_object="{path}: not a batch summary")

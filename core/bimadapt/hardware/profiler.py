@@ -15,12 +15,12 @@ Two kinds:
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from ..errors import SensorSpecError
+from ..jsonio import read_json
 
 
 def _number(v) -> bool:
@@ -258,13 +258,7 @@ def spec_from_dict(d, where: str = "sensor") -> ProfilerSpec:
 def read_sensor_spec(path) -> ProfilerSpec:
     """The ProfilerSpec of a SPEC.json file (see spec_from_dict); SensorSpecError naming the file."""
     path = Path(path)
-    if not path.is_file():
-        raise SensorSpecError(f"{path}: no such sensor spec file")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise SensorSpecError(f"{path}: not valid JSON ({e})") from None
-    return spec_from_dict(d, where=str(path))
+    return spec_from_dict(read_json(path, SensorSpecError, missing="{path}: no such sensor spec file"), where=str(path))
 
 
 def sensor_from(value, where: str = "sensor") -> ProfilerSpec:

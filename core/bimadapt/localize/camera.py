@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..jsonio import read_json
 from .errors import CalibrationError, CameraFileError, ImageError
 
 CAMERA_FORMAT = "bimadapt-camera"
@@ -168,12 +169,8 @@ def camera_from_dict(d: dict, source: str = "camera") -> Camera:
 def load_camera(path) -> Camera:
     """Read a camera JSON file (format ``bimadapt-camera`` v1); CameraFileError on any fault."""
     path = Path(path)
-    try:
-        d = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CameraFileError(f"{path}: camera file not found") from None
-    except (OSError, json.JSONDecodeError) as e:
-        raise CameraFileError(f"{path}: not a readable JSON camera file ({e})") from None
+    d = read_json(path, CameraFileError, missing="{path}: camera file not found",
+                  unreadable="{path}: not a readable JSON camera file ({exc})")
     if isinstance(d, dict) and d.get("format", CAMERA_FORMAT) != CAMERA_FORMAT:
         raise CameraFileError(f"{path}: format is {d.get('format')!r}, expected {CAMERA_FORMAT!r}")
     return camera_from_dict(d, str(path))

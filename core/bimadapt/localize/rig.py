@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ..frames import pose_from_xyzabc, pose_to_xyzabc
+from ..jsonio import read_json
 from .camera import Camera, camera_from_dict, load_camera, write_text_atomic
 from .errors import BimAdaptError, RigFileError
 from .machine import BACKHOE_430E, MachineDims, machine_from_dict
@@ -197,10 +198,8 @@ def rig_from_dict(d: dict, source: str = "rig", base_dir: Path | None = None) ->
     if mp is not None:
         where = f"{source}: bucket_angle.mapping"
         if isinstance(mp, str):
-            try:
-                mp = json.loads((base_dir / mp).read_text())
-            except (OSError, json.JSONDecodeError) as e:
-                raise RigFileError(f"{where}: cannot read {mp!r} ({e})") from None
+            said = f"{where}: cannot read {mp!r}".replace("{", "{{").replace("}", "}}")
+            mp = read_json(base_dir / mp, RigFileError, missing=f"{said} (no such file)", unreadable=f"{said} ({{exc}})")
         mapping = mapping_from_dict(mp, where)
         if mapping.input_name != input_name:
             raise RigFileError(f"{where}: the mapping's input is {mapping.input_name!r} but bucket_angle.source {src!r} gives {input_name!r}")
@@ -215,12 +214,8 @@ def rig_from_dict(d: dict, source: str = "rig", base_dir: Path | None = None) ->
 def load_rig(path) -> Rig:
     """Read and validate a rig JSON file; RigFileError on any fault."""
     path = Path(path)
-    try:
-        d = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise RigFileError(f"{path}: rig file not found") from None
-    except (OSError, json.JSONDecodeError) as e:
-        raise RigFileError(f"{path}: not a readable JSON rig file ({e})") from None
+    d = read_json(path, RigFileError, missing="{path}: rig file not found",
+                  unreadable="{path}: not a readable JSON rig file ({exc})")
     return rig_from_dict(d, str(path), path.parent)
 
 

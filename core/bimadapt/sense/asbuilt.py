@@ -1409,15 +1409,10 @@ def _call(fn, params: dict, where: str):
 
 def read_spec(path) -> dict:
     """The JSON object of a SPEC.json file; AsBuiltSpecError naming the file otherwise."""
-    try:
-        spec = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise AsBuiltSpecError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise AsBuiltSpecError(f"{path}: not a readable JSON spec ({exc})") from None
-    if not isinstance(spec, dict):
-        raise AsBuiltSpecError(f"{path}: the spec must be a JSON object")
-    return spec
+    from ..jsonio import read_json
+
+    return read_json(path, AsBuiltSpecError, missing="{path}: no such file",
+                     unreadable="{path}: not a readable JSON spec ({exc})", not_object="{path}: the spec must be a JSON object")
 
 
 def asbuilt_from_spec(spec) -> AsBuilt:

@@ -41,6 +41,7 @@ import numpy as np
 
 from ..atomic import atomic_path, write_with
 from ..errors import ScanFileError
+from ..jsonio import read_json
 from ..tolerance import TOL
 
 FORMAT = "bimadapt-scan"
@@ -498,15 +499,9 @@ def write_truth(truth: dict, scan_path) -> Path:
 def read_truth(scan_path) -> dict:
     """The ground truth dict beside a scan; ScanFileError when missing or not a JSON object."""
     path = truth_path(scan_path)
-    if not path.is_file():
-        raise ScanFileError(f"{path}: no truth sidecar for scan {scan_path}")
-    try:
-        truth = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ScanFileError(f"{path}: not valid JSON ({e})") from None
-    if not isinstance(truth, dict):
-        raise ScanFileError(f"{path}: the truth sidecar must hold a JSON object")
-    return truth
+    scan = str(scan_path).replace("{", "{{").replace("}", "}}")
+    return read_json(path, ScanFileError, missing=f"{{path}}: no truth sidecar for scan {scan}",
+                     not_object="{path}: the truth sidecar must hold a JSON object")
 
 
 # ---------------------------------------------------------------------------------------------
