@@ -238,15 +238,3 @@ def test_writing_the_same_usd_result_twice_gives_the_same_bytes(chdir_root, tmp_
 
 def test_the_writeback_document_is_generated_from_the_names(root):
     assert (root / "docs" / "writeback.md").read_text(encoding="utf-8") == W.writeback_markdown()
-
-
-def test_ear_clipping_covers_a_non_convex_section_exactly(rng):
-    ring = np.array([[0, 0], [40, 0], [40, 10], [12, 10], [12, 30], [0, 30]], float)  # an L
-    for _ in range(3):
-        r = np.roll(ring, int(rng.integers(6)), axis=0)
-        tri = W.triangulate_polygon(r)
-        assert len(tri) == len(r) - 2
-        a = r[tri]
-        areas = 0.5 * ((a[:, 1, 0] - a[:, 0, 0]) * (a[:, 2, 1] - a[:, 0, 1]) - (a[:, 1, 1] - a[:, 0, 1]) * (a[:, 2, 0] - a[:, 0, 0]))
-        assert (areas > 0).all()
-        assert areas.sum() == pytest.approx(W._ring_area(r))

@@ -58,6 +58,8 @@ import numpy as np
 from ..atomic import atomic_path
 from ..errors import GeometryError, OutputError
 from ..frames import check_pose, invert, matrix_to_euler_xyz, pose_from_xyzabc, transform_points
+from ..geometry.inplane import apply_poses
+from ..geometry.mesh import loft, signed_area
 from ..model.scene import Joint, Scene
 
 # ---------------------------------------------------------------------------------------------
@@ -296,81 +298,11 @@ def result_figures(joint: Joint, perceived, plan, T_site_robot=None, robot_sigma
 # as-perceived meshes
 # ---------------------------------------------------------------------------------------------
 
-def _ring_area(p) -> float:
-    return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
-
-
 def _resample(ring, m: int) -> np.ndarray:
     closed = np.vstack([ring, ring[:1]])
     d = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))]
     t = np.linspace(0.0, d[-1], m, endpoint=False)
     return np.column_stack([np.interp(t, d, closed[:, 0]), np.interp(t, d, closed[:, 1])])
-
-
-def triangulate_polygon(ring) -> np.ndarray:
-    """(k-2, 3) triangles (indices into ``ring``) of a simple polygon ``ring`` (k, 2), by ear clipping."""
-    p = np.asarray(ring, dtype=np.float64)
-    idx = list(range(len(p)))
-    if _ring_area(p) < 0:
-        idx.reverse()
-    tris = []
-
-    def cross(a, b, c):
-        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-    guard = 0
-    while len(idx) > 3 and guard < 10 * len(p) ** 2:
-        guard += 1
-        for k in range(len(idx)):
-            i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % len(idx)]
-            a, b, c = p[i0], p[i1], p[i2]
-            if cross(a, b, c) <= 0:
-                continue
-            inside = False
-            for j in idx:
-                if j in (i0, i1, i2):
-                    continue
-                q = p[j]
-                if cross(a, b, q) >= 0 and cross(b, c, q) >= 0 and cross(c, a, q) >= 0:
-                    inside = True
-                    break
-            if not inside:
-                tris.append((i0, i1, i2))
-                idx.pop(k)
-                break
-        else:  # no ear (degenerate ring): fan the rest
-            break
-    for k in range(1, len(idx) - 1):
-        tris.append((idx[0], idx[k], idx[k + 1]))
-    return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-
-
-def _loft(rings3d, ring2d_first, ring2d_last) -> tuple[np.ndarray, np.ndarray]:
-    """A closed triangle mesh through R rings of m points each: sides and two capped ends."""
-    R, m = len(rings3d), len(rings3d[0])
-    v = np.vstack(rings3d)
-    faces = []
-    for r in range(R - 1):
-        a, b = r * m, (r + 1) * m
-        for k in range(m):
-            k1 = (k + 1) % m
-            faces.append((a + k, a + k1, b + k1))
-            faces.append((a + k, b + k1, b + k))
-    cap = triangulate_polygon(ring2d_first)
-    faces.extend(cap[:, ::-1].tolist())
-    cap = triangulate_polygon(ring2d_last) + (R - 1) * m
-    faces.extend(cap.tolist())
-    faces = np.asarray(faces, dtype=np.int64)
-    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-    if np.einsum("ij,ij->i", a, np.cross(b, c)).sum() < 0:  # signed volume: normals point outwards
-        faces = faces[:, ::-1].copy()
-    return v, faces
-
-
-def _apply_fit(fit, pts) -> np.ndarray:
-    th = math.radians(fit[2])
-    c, s = math.cos(th), math.sin(th)
-    return np.column_stack([c * pts[:, 0] - s * pts[:, 1] + fit[0], s * pts[:, 0] + c * pts[:, 1] + fit[1]])
 
 
 def perceived_meshes(scene: Scene, joint: Joint, perceived) -> dict:
@@ -397,7 +329,7 @@ def perceived_meshes(scene: Scene, joint: Joint, perceived) -> dict:
                 sec = scan_plane_section(obj, pj.poses[i])
                 closed = [p[:-1] for p, c in zip(sec.polylines[wid], sec.closed[wid]) if c and len(p) > 3]
                 if closed:
-                    ring = _apply_fit(pj.fits[i, k], max(closed, key=lambda p: abs(_ring_area(p))))
+                    ring = apply_poses(pj.fits[i, k], max(closed, key=lambda p: abs(signed_area(p))))[0]
             if ring is None:
                 if len(run) >= 2:
                     pieces.append(run)
@@ -419,11 +351,9 @@ def perceived_meshes(scene: Scene, joint: Joint, perceived) -> dict:
                 w = transform_points(pj.poses[i], local)
                 if r3:  # align the start with the previous ring
                     shifts = [np.linalg.norm(np.roll(w, -s, axis=0) - r3[-1], axis=1).sum() for s in range(len(w))]
-                    s = int(np.argmin(shifts))
-                    w, r = np.roll(w, -s, axis=0), np.roll(r, -s, axis=0)
+                    w = np.roll(w, -int(np.argmin(shifts)), axis=0)
                 r3.append(w)
-                r2[run.index(i)] = r
-            meshes.append(_loft(r3, r2[0], r2[-1]))
+            meshes.append(loft(np.stack(r3)))
         if meshes:
             out[wid] = meshes
     return out

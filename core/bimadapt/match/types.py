@@ -1,4 +1,5 @@
-"""In-plane poses, search windows and fit results of the model-fitting stage.
+"""Search windows and fit results of the model-fitting stage (the in-plane pose itself, ``Pose2D``,
+is bimadapt/geometry/inplane.py, re-exported here).
 
 Pose convention (docs/architecture.md): an in-plane pose (x, z, theta) acts on MODEL points of the sensor's scan
 plane as p' = R(theta) p + (x, z), theta in degrees, positive from +x towards +z (a rotation of
@@ -18,68 +19,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry.inplane import IDENTITY, Pose2D, apply_poses, point_covariance, rot2  # noqa: F401 (re-exported)
 from ..tolerance import TOL
 
 
-def rot2(theta_deg: float) -> np.ndarray:
-    """(2, 2) rotation in the (x, z) plane, positive from +x towards +z."""
-    a = math.radians(theta_deg)
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s], [s, c]])
-
-
-@dataclass(frozen=True)
-class Pose2D:
-    """In-plane pose: x, z in mm, theta in degrees; acts on model points as p' = R p + (x, z)."""
-
-    x: float = 0.0
-    z: float = 0.0
-    theta: float = 0.0
-
-    @property
-    def R(self) -> np.ndarray:
-        return rot2(self.theta)
-
-    @property
-    def t(self) -> np.ndarray:
-        return np.array([self.x, self.z])
-
-    def apply(self, points) -> np.ndarray:
-        """Transform (n, 2) points (mm); returns (n, 2)."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        return p @ self.R.T + self.t
-
-    def compose(self, other: "Pose2D") -> "Pose2D":
-        """self o other: apply ``other`` first, then ``self``."""
-        t = self.R @ other.t + self.t
-        return Pose2D(float(t[0]), float(t[1]), self.theta + other.theta)
-
-    def inverse(self) -> "Pose2D":
-        Ri = rot2(-self.theta)
-        t = -Ri @ self.t
-        return Pose2D(float(t[0]), float(t[1]), -self.theta)
-
-    def as_array(self) -> np.ndarray:
-        """(3,) [x mm, z mm, theta deg]."""
-        return np.array([self.x, self.z, self.theta])
-
-    def matrix3(self) -> np.ndarray:
-        """(3, 3) homogeneous matrix in the (x, z) plane."""
-        M = np.eye(3)
-        M[:2, :2] = self.R
-        M[:2, 2] = self.t
-        return M
-
-    def matrix4(self) -> np.ndarray:
-        """(4, 4) pose in the sensor frame: rotation of -theta about +y, translation (x, 0, z)."""
-        c, s = math.cos(math.radians(self.theta)), math.sin(math.radians(self.theta))
-        T = np.eye(4)
-        T[0, 0], T[0, 2], T[2, 0], T[2, 2] = c, -s, s, c
-        T[0, 3], T[2, 3] = self.x, self.z
-        return T
-
-
-IDENTITY = Pose2D()
 
 
 def correction_to_pose(phi_deg: float, tau, pivot) -> Pose2D:
@@ -158,37 +101,6 @@ class FitResult:
     def point_covariance(self, p) -> np.ndarray:
         """(2, 2) covariance (mm^2) of the image R p + t of model point ``p`` (2,) mm."""
         return point_covariance(self.pose, self.covariance, p)
-
-
-def point_covariance(pose: Pose2D, covariance, p) -> np.ndarray:
-    """(2, 2) covariance (mm^2) of R p + t, the image of model point ``p`` (2,) mm under ``pose``
-    whose (3, 3) covariance is over (x mm, z mm, theta deg): first-order propagation."""
-    return apply_poses(pose.as_array(), p, covariance)[1]
-
-
-def apply_poses(poses, points, covariances=None):
-    """Images R p + t of model points under in-plane poses, batched, and (optionally) their
-    first-order covariances.
-
-    poses : (..., 3) (x mm, z mm, theta deg); points : (..., 2) mm (broadcast against poses);
-    covariances : None or (..., 3, 3) over (x, z, theta deg). Returns (..., 2) images and, with
-    covariances, (..., 2, 2) mm^2 (else None).
-    """
-    f = np.asarray(poses, dtype=np.float64)
-    p = np.asarray(points, dtype=np.float64)
-    th = np.radians(f[..., 2])
-    c, s = np.cos(th), np.sin(th)
-    rx = c * p[..., 0] - s * p[..., 1]
-    rz = s * p[..., 0] + c * p[..., 1]
-    img = np.stack([rx + f[..., 0], rz + f[..., 1]], axis=-1)
-    if covariances is None:
-        return img, None
-    C = np.asarray(covariances, dtype=np.float64)
-    J = np.zeros(rx.shape + (2, 3))
-    J[..., 0, 0] = J[..., 1, 1] = 1.0
-    J[..., 0, 2] = -rz * math.pi / 180.0
-    J[..., 1, 2] = rx * math.pi / 180.0
-    return img, np.einsum("...ij,...jk,...lk->...il", J, C, J)
 
 
 def no_fit(method: str, n_points: int, message: str, initial: Pose2D = IDENTITY, evaluations: int = 0) -> FitResult:

@@ -35,14 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..frames import check_pose
+from ..geometry.inplane import fit_rigid_2d, rot2_batch  # noqa: F401 (re-exported)
 from ..tolerance import TOL
-
-
-def rot2_batch(theta_deg) -> np.ndarray:
-    """(..., 2, 2) rotations in the (x, z) plane, positive from +x towards +z; theta : (...) deg."""
-    a = np.radians(np.asarray(theta_deg, dtype=np.float64))
-    c, s = np.cos(a), np.sin(a)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
 
 
 def apply_poses(poses, design_corners) -> np.ndarray:
@@ -173,22 +167,6 @@ class PerceivedProfiles:
     def corners_world(self, poses=None) -> np.ndarray:
         """(P, 4, 3) fitted corners p1..p4 in the world, mm."""
         return sensor_plane_to_world(self.T_world_sensor, self.corners_sensor(poses))
-
-
-def fit_rigid_2d(src, dst) -> np.ndarray:
-    """Least-squares rigid pose (x, z, theta deg) mapping points ``src`` onto ``dst`` (Kabsch in 2D).
-
-    src, dst : (k, 2) float, mm, k >= 2. Returns (3,) float: dst ~ R(theta) src + (x, z).
-    """
-    src, dst = np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64)
-    if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 2 or len(src) < 2:
-        raise ValueError(f"src, dst: expected two (k, 2) arrays with k >= 2, got {src.shape} and {dst.shape}")
-    cs, cd = src.mean(0), dst.mean(0)
-    a, b = src - cs, dst - cd
-    theta = np.arctan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a * b))
-    c, s = np.cos(theta), np.sin(theta)
-    t = cd - np.array([[c, -s], [s, c]]) @ cs
-    return np.array([t[0], t[1], np.degrees(theta)])
 
 
 def profiles_from_corners(T_world_sensor, design_corners, corners_world, ok=None, sigmas=None,

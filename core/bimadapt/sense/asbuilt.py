@@ -45,6 +45,8 @@ import numpy as np
 
 from ..errors import AsBuiltSpecError, GeometryError
 from ..frames import check_pose, frame_from_axes, invert, make_pose, pose_from_xyzabc, pose_to_xyzabc, rot_y, rot_z, transform_points
+from ..geometry.inplane import rot2_batch
+from ..geometry.mesh import loft  # noqa: F401 (re-exported: sense.field and the tests loft through here)
 from ..joint.profile import profile_geometry
 from ..limits import LIMITS, check_count
 from ..tolerance import TOL
@@ -54,121 +56,6 @@ from ..tolerance import TOL
 
 # ----------------------------------------------------------------------------------------------
 # Meshes
-
-
-def _triangulate_polygon(poly) -> np.ndarray:
-    """Ear-clipping triangulation of a simple polygon.
-
-    poly : (k, 2) float, mm, vertices in order (either orientation), no repeated closing vertex.
-    Returns (k - 2, 3) int vertex indices, counter-clockwise in the polygon's plane.
-    """
-    poly = np.asarray(poly, dtype=np.float64)
-    k = len(poly)
-    x, y = poly[:, 0], poly[:, 1]
-    area2 = float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-    idx = list(range(k)) if area2 > 0 else list(range(k))[::-1]
-    eps = TOL.length_mm * max(1.0, float(np.ptp(poly)))
-    tris = []
-    while len(idx) > 3:
-        m = len(idx)
-        for i in range(m):
-            a, b, c = idx[i - 1], idx[i], idx[(i + 1) % m]
-            pa, pb, pc = poly[a], poly[b], poly[c]
-            cross = (pb[0] - pa[0]) * (pc[1] - pb[1]) - (pb[1] - pa[1]) * (pc[0] - pb[0])
-            if cross <= eps * eps:
-                continue  # reflex or collinear: not an ear
-            others = np.array([j for j in idx if j not in (a, b, c)])
-            q = poly[others]
-            # no remaining vertex inside or on the candidate ear (that would leave a T-junction)
-            d1 = (pb[0] - pa[0]) * (q[:, 1] - pa[1]) - (pb[1] - pa[1]) * (q[:, 0] - pa[0])
-            d2 = (pc[0] - pb[0]) * (q[:, 1] - pb[1]) - (pc[1] - pb[1]) * (q[:, 0] - pb[0])
-            d3 = (pa[0] - pc[0]) * (q[:, 1] - pc[1]) - (pa[1] - pc[1]) * (q[:, 0] - pc[0])
-            if np.any((d1 >= -eps) & (d2 >= -eps) & (d3 >= -eps)):
-                continue
-            tris.append((a, b, c))
-            idx.pop(i)
-            break
-        else:
-            raise GeometryError("section polygon: cannot be triangulated (self-intersecting or degenerate)")
-    tris.append(tuple(idx))
-    return np.array(tris, dtype=np.int64)
-
-
-def _plane_coords(points) -> np.ndarray:
-    """(k, 3) points of a near-planar polygon -> (k, 2) coordinates in its plane (Newell normal)."""
-    p = np.asarray(points, dtype=np.float64)
-    q = np.roll(p, -1, axis=0)
-    normal = np.array(
-        [
-            np.sum((p[:, 1] - q[:, 1]) * (p[:, 2] + q[:, 2])),
-            np.sum((p[:, 2] - q[:, 2]) * (p[:, 0] + q[:, 0])),
-            np.sum((p[:, 0] - q[:, 0]) * (p[:, 1] + q[:, 1])),
-        ]
-    )
-    normal /= np.linalg.norm(normal)
-    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
-    e1 = np.cross(normal, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(normal, e1)
-    rel = p - p.mean(axis=0)
-    return np.column_stack([rel @ e1, rel @ e2])
-
-
-def loft(sections) -> tuple[np.ndarray, np.ndarray]:
-    """A closed, watertight, outward-facing triangle mesh through a sequence of closed sections.
-
-    sections : (m, k, 3) float, mm; m >= 2 sections of the same k-vertex simple polygon (same
-        vertex order in every section), e.g. a workpiece's cross-section at m stations.
-    Returns vertices (m * k, 3) float and faces (F, 3) int; side quads are split into two triangles
-    and both ends are capped.
-    """
-    s = np.asarray(sections, dtype=np.float64)
-    if s.ndim != 3 or s.shape[0] < 2 or s.shape[1] < 3 or s.shape[2] != 3:
-        raise ValueError(f"sections: expected (m >= 2, k >= 3, 3), got shape {s.shape}")
-    if not np.all(np.isfinite(s)):
-        raise ValueError("sections: non-finite coordinates")
-    m, k, _ = s.shape
-    vid = np.arange(m * k).reshape(m, k)
-    a = vid[:-1, :]
-    b = np.roll(vid[:-1, :], -1, axis=1)
-    c = np.roll(vid[1:, :], -1, axis=1)
-    d = vid[1:, :]
-    sides = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
-    cap0 = _triangulate_polygon(_plane_coords(s[0]))
-    cap1 = _triangulate_polygon(_plane_coords(s[-1]))
-    # orient both caps like the side walls: a cap's boundary edges must run opposite to the side's
-    start = vid[0][cap0]
-    end = vid[-1][cap1]
-    faces = np.concatenate([sides, _orient_cap(start, vid[0], reverse=True), _orient_cap(end, vid[-1], reverse=False)])
-    vertices = s.reshape(-1, 3)
-    if _signed_volume(vertices, faces) < 0:
-        faces = faces[:, ::-1]
-    return vertices, np.ascontiguousarray(faces)
-
-
-def _orient_cap(cap, ring, reverse: bool):
-    """Flip a cap's triangles so their ring edges run (reverse=True) against or with the ring order."""
-    # the side faces use edge ring[i] -> ring[i+1] on the first ring; the start cap needs the opposite
-    pos = {int(v): i for i, v in enumerate(ring)}
-    k = len(ring)
-    for tri in cap:
-        for e in range(3):
-            u, v = int(tri[e]), int(tri[(e + 1) % 3])
-            if (pos[v] - pos[u]) % k == 1:
-                forward = True
-                break
-            if (pos[u] - pos[v]) % k == 1:
-                forward = False
-                break
-        else:
-            continue
-        return cap[:, ::-1] if forward == reverse else cap
-    return cap
-
-
-def _signed_volume(vertices, faces) -> float:
-    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    return float(np.sum(np.einsum("ij,ij->i", v0, np.cross(v1, v2))) / 6.0)
 
 
 def _box(T_world_box, size) -> tuple[np.ndarray, np.ndarray]:
@@ -799,25 +686,19 @@ def virtual_joint_deviations(seed: int = 0, options: VirtualJointOptions | None 
     }
 
 
-def _rot2(deg):
-    a = np.radians(deg)
-    c, s = np.cos(a), np.sin(a)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (..., 2, 2)
-
-
 def _virtual_sections(p: dict, o: VirtualJointOptions):
     """Per-slice polygons of A and B, (n, 4, 2) each, in the section plane (x_joint, y_joint)."""
     centre = np.column_stack([-p["x_mm"], p["z_mm"]])  # x_joint = -x world, y_joint = z world - height
     half = 0.5 * p["gap_mm"]
-    opening = (_rot2(p["b_deg"] + p["corner_deg"]) @ np.array([1.0, 0.0]))
+    opening = (rot2_batch(p["b_deg"] + p["corner_deg"]) @ np.array([1.0, 0.0]))
     p1 = centre - half[:, None] * opening
     p3 = centre + half[:, None] * opening
     polys = []
     for w, (corner, outward, lean) in enumerate(((p1, -1.0, -1.0), (p3, 1.0, 1.0))):
-        R = _rot2(p["b_deg"] + p["workpiece_deg"][:, w])
+        R = rot2_batch(p["b_deg"] + p["workpiece_deg"][:, w])
         along = R @ np.array([outward, 0.0])  # top face, away from the gap
         down = R @ np.array([0.0, -1.0])
-        wall = (R @ _rot2(lean * p["preparation_deg"][:, w])) @ np.array([0.0, -1.0])
+        wall = (R @ rot2_batch(lean * p["preparation_deg"][:, w])) @ np.array([0.0, -1.0])
         t = p["thickness_mm"][:, w]
         inner_bottom = corner + wall * (t / np.cos(np.radians(p["preparation_deg"][:, w])))[:, None]
         outer_top = corner + o.width_mm * along
