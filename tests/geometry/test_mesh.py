@@ -89,3 +89,15 @@ def test_a_lofted_prism_is_watertight_and_holds_area_times_length(seed):
     assert edges_are_manifold(f)
     assert signed_volume(v, f) == pytest.approx(abs(shoelace(ring)) * (zs[-1] - zs[0]), rel=1e-9)
     assert signed_volume(v, f[:, ::-1]) == pytest.approx(-signed_volume(v, f))
+
+
+def test_quads_together_is_the_same_mesh_in_another_face_order():
+    rng = np.random.default_rng(7)
+    ring = star_polygon(rng, 9)
+    secs = np.stack([np.column_stack([ring, np.full(len(ring), z)]) for z in (0.0, 10.0, 25.0)])
+    v, f = loft(secs)
+    v2, f2 = loft(secs, quads_together=True)
+    assert np.array_equal(v, v2) and not np.array_equal(f, f2)
+    assert sorted(map(tuple, f.tolist())) == sorted(map(tuple, f2.tolist()))
+    k = len(ring)
+    assert set(f2[0]) | set(f2[1]) == {0, 1, k, k + 1}  # one quad's two triangles first

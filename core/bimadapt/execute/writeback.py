@@ -60,81 +60,25 @@ from ..errors import GeometryError, OutputError
 from ..frames import check_pose, invert, matrix_to_euler_xyz, pose_from_xyzabc, transform_points
 from ..geometry.inplane import apply_poses
 from ..geometry.mesh import loft, signed_area
+from ..model import schema as S
 from ..model.scene import Joint, Scene
 
 # ---------------------------------------------------------------------------------------------
 # the names, in one place
 # ---------------------------------------------------------------------------------------------
 
-TOOLPATH_PSET = "BIMADAPT_Toolpath"
-RESULT_PSET = "BIMADAPT_FillResult"
+TOOLPATH_PSET, RESULT_PSET = S.TOOLPATH_PSET, S.RESULT_PSET
 AS_PERCEIVED = "AS_PERCEIVED"
 TOOLPATH_OBJECT_TYPE = "BIMADAPT_TOOLPATH"
 ADAPTED_TASK_OBJECT_TYPE = "JOINT_FILLING_ADAPTED"
-
-
-@dataclass(frozen=True)
-class Field:
-    """One written property. quantity: 'length' / 'angle' (IFC measures in the file's units),
-    'fixed' (IfcReal in ``unit``), 'int' (IfcInteger), 'text' (IfcLabel). kind: 'single' or 'list'
-    (one value per waypoint, or a fixed-size tuple)."""
-
-    name: str
-    quantity: str
-    unit: str
-    doc: str
-    kind: str = "single"
-
-
-TOOLPATH_FIELDS = (
-    Field("JointId", "text", "-", "Id of the joint (GlobalId in IFC, prim path in USD)."),
-    Field("Frame", "text", "-", "Frame of the curve and the angles: 'robot' (the annotation's placement is T_site_robot)."),
-    Field("WaypointIndex", "int", "-", "Plan waypoint (profile) index of each curve point.", "list"),
-    Field("Segment", "int", "-", "Planned segment of each waypoint (0-based); one curve per segment.", "list"),
-    Field("Station", "length", "mm", "Station along the joint.", "list"),
-    Field("A", "angle", "deg", "KUKA A (about Z) of the tool frame, robot frame.", "list"),
-    Field("B", "angle", "deg", "KUKA B (about Y) of the tool frame, robot frame.", "list"),
-    Field("C", "angle", "deg", "KUKA C (about X) of the tool frame, robot frame.", "list"),
-    Field("Speed", "fixed", "mm/s", "Planned path speed.", "list"),
-    Field("Area", "fixed", "mm2", "Planned fill area (eq 4.14).", "list"),
-)
-
-RESULT_FIELDS = (
-    Field("JointId", "text", "-", "Id of the joint."),
-    Field("DesignTaskId", "text", "-", "Id of the designed fill task this result adapts."),
-    Field("PlanStatus", "text", "-", "PLANNED (every waypoint ok), PARTIAL (some waypoints not ok) or REFUSED."),
-    Field("JointLength", "length", "mm", "Length of the planned path."),
-    Field("FillVolume", "fixed", "mm3", "Planned fill volume (integral of the section area)."),
-    Field("PredictedVolume", "fixed", "mm3", "Predicted deposited volume."),
-    Field("VolumeSigma", "fixed", "mm3", "1-sigma of the predicted volume."),
-    Field("SpecificVolume", "fixed", "mm3/g", "Specific volume of the filler."),
-    Field("CaulkMass", "fixed", "g", "Filler mass: predicted volume / specific volume."),
-    Field("CaulkMassSigma", "fixed", "g", "1-sigma of the filler mass."),
-    Field("Duration", "fixed", "s", "Duration of the fill path."),
-    Field("ProfilesTotal", "int", "-", "Profiles in the scan."),
-    Field("ProfilesFitted", "int", "-", "Profiles whose workpieces were fitted without a gross mismatch."),
-    Field("WaypointsPlanned", "int", "-", "Waypoints with a tool frame."),
-    Field("RegistrationRms", "length", "mm", "Median RMS residual of the workpiece fits (registration quality)."),
-    Field("RegistrationInlierShare", "fixed", "1", "Median share of a workpiece's points supporting its fit."),
-    Field("PerceptionPosition2Sigma", "length", "mm", "Largest 2-sigma of the perceived gap centre over the fitted profiles."),
-    Field("PerceptionOrientation2Sigma", "angle", "deg", "Largest 2-sigma of the perceived opening angle."),
-    Field("ProcessToleranceCheck", "text", "-", "PASS when no fitted profile is uncertain beyond the process tolerances, else FAIL."),
-    Field("ConstructionVerdict", "text", "-", "WITHIN when every fitted profile is within the construction tolerances, else BEYOND (a quality verdict, never a refusal)."),
-    Field("MaxDeviationPosition", "length", "mm", "Largest as-built offset of the gap centre from the design."),
-    Field("MaxDeviationAngle", "angle", "deg", "Largest as-built opening angle against the design (absolute)."),
-    Field("WidthMin", "length", "mm", "Smallest perceived gap width."),
-    Field("WidthMax", "length", "mm", "Largest perceived gap width."),
-    Field("RobotPosition", "length", "mm", "Robot pose estimate T_site_robot: translation (x, y, z).", "list"),
-    Field("RobotOrientation", "angle", "deg", "Robot pose estimate T_site_robot: KUKA (A, B, C).", "list"),
-    Field("RobotPositionSigma", "length", "mm", "1-sigma of the robot pose estimate's position."),
-    Field("RobotOrientationSigma", "angle", "deg", "1-sigma of the robot pose estimate's orientation."),
-)
+TOOLPATH_FIELDS = S.TOOLPATH_PROPERTIES
+"""The toolpath pset's properties (schema.Prop: name, quantity, unit, kind, doc; model/schema.py)."""
+RESULT_FIELDS = S.RESULT_PROPERTIES
+"""The fill result pset's properties (model/schema.py)."""
 
 
 def writeback_markdown() -> str:
     """docs/writeback.md: the written names, types and units."""
-    q = {"length": "IfcLengthMeasure", "angle": "IfcPlaneAngleMeasure", "fixed": "IfcReal", "int": "IfcInteger",
-         "text": "IfcLabel"}
     out = ["# bimadapt write-back", "",
            "Generated from `core/bimadapt/execute/writeback.py` (`writeback_markdown()`); do not edit by hand.", "",
            "`write_ifc_result`, `write_usd_result` and `write_3dm` write a NEW model (never the input) holding the",
@@ -163,13 +107,10 @@ def writeback_markdown() -> str:
            "Layers `Design`, `AsPerceived`, `Toolpath` (site frame, mm). The toolpath polyline and each waypoint's",
            "axis triad (three lines, x red, y green, z blue) carry user strings `bimadapt:<Name>`; the polyline carries",
            "the per-waypoint lists as comma-separated values and the result figures.", ""]
-    for title, fields in ((f"{TOOLPATH_PSET} (on the toolpath annotation)", TOOLPATH_FIELDS),
-                          (f"{RESULT_PSET} (on the adapted task)", RESULT_FIELDS)):
+    for title, pset in ((f"{TOOLPATH_PSET} (on the toolpath annotation)", TOOLPATH_PSET),
+                        (f"{RESULT_PSET} (on the adapted task)", RESULT_PSET)):
         out += [f"## {title}", "", "| property | IFC value | IFC type | unit | meaning |", "|---|---|---|---|---|"]
-        for f in fields:
-            kind = "IfcPropertyListValue" if f.kind == "list" else "IfcPropertySingleValue"
-            out.append(f"| {f.name} | {kind} | {q[f.quantity]} | {f.unit} | {f.doc} |")
-        out.append("")
+        out += S.result_rows(pset) + [""]
     from .bcf import BCF_MARKDOWN
 
     out += ["", BCF_MARKDOWN.rstrip("\n")]
@@ -353,7 +294,7 @@ def perceived_meshes(scene: Scene, joint: Joint, perceived) -> dict:
                     shifts = [np.linalg.norm(np.roll(w, -s, axis=0) - r3[-1], axis=1).sum() for s in range(len(w))]
                     w = np.roll(w, -int(np.argmin(shifts)), axis=0)
                 r3.append(w)
-            meshes.append(loft(np.stack(r3)))
+            meshes.append(loft(np.stack(r3), quads_together=True))
         if meshes:
             out[wid] = meshes
     return out
@@ -381,69 +322,9 @@ def _check_inputs(model_path, out_path, scene, joint, perceived, plan):
         raise OutputError(f"{out_path}: refusing to overwrite the input model; write the result to another path")
 
 
-def _axis2placement(f, T, scale):
-    T = np.asarray(T, dtype=np.float64)
-    loc = f.createIfcCartesianPoint([float(v) / scale for v in T[:3, 3]])
-    return f.createIfcAxis2Placement3D(loc, f.createIfcDirection([float(v) for v in T[:3, 2]]),
-                                       f.createIfcDirection([float(v) for v in T[:3, 0]]))
-
-
-class _IfcAdder:
-    def __init__(self, f, joint: Joint):
-        from ..model.ifc import angle_scale_to_deg, length_scale_to_mm
-
-        self.f, self.joint = f, joint
-        self.mm, self.deg = length_scale_to_mm(f), angle_scale_to_deg(f)
-        self.before = {e.id() for e in f.by_type("IfcRoot")}
-        self.assigned = set()
-
-    def guid(self, key):
-        from ..model.ifc import deterministic_guid
-
-        g = deterministic_guid(f"writeback:{self.joint.id}", key)
-        self.assigned.add(g)
-        return g
-
-    def entity(self, ifc_class, key, **attrs):
-        import ifcopenshell.api.root
-
-        e = ifcopenshell.api.root.create_entity(self.f, ifc_class=ifc_class, name=attrs.pop("Name", None),
-                                                predefined_type=attrs.pop("PredefinedType", None))
-        e.GlobalId = self.guid(key)
-        for k, v in attrs.items():
-            setattr(e, k, v)
-        return e
-
-    def value(self, fld: Field, v):
-        f = self.f
-        if fld.quantity == "length":
-            return f.create_entity("IfcLengthMeasure", float(v) / self.mm)
-        if fld.quantity == "angle":
-            return f.create_entity("IfcPlaneAngleMeasure", float(v) / self.deg)
-        if fld.quantity == "fixed":
-            return f.create_entity("IfcReal", float(v))
-        if fld.quantity == "int":
-            return f.create_entity("IfcInteger", int(v))
-        return f.create_entity("IfcLabel", str(v))
-
-    def pset(self, obj, name, fields, values, key):
-        f = self.f
-        props = []
-        for fld in fields:
-            if fld.name not in values:
-                continue
-            v = values[fld.name]
-            if fld.kind == "list":
-                props.append(f.createIfcPropertyListValue(fld.name, None, [self.value(fld, x) for x in v], None))
-            else:
-                props.append(f.createIfcPropertySingleValue(fld.name, None, self.value(fld, v), None))
-        ps = f.createIfcPropertySet(self.guid(f"pset:{key}:{name}"), None, name, None, props)
-        f.createIfcRelDefinesByProperties(self.guid(f"rel:{key}:{name}"), None, None, None, [obj], ps)
-
-    def fix_guids(self):
-        for e in self.f.by_type("IfcRoot"):
-            if e.id() not in self.before and e.GlobalId not in self.assigned:
-                e.GlobalId = self.guid(f"{e.is_a()}#{e.id()}")
+def _in_schema_order(pset: str, values: dict) -> dict:
+    """The given values of ``pset``'s properties, in schema order (the order they are written)."""
+    return {p.name: values[p.name] for p in S.props(pset) if p.name in values}
 
 
 def _model_context(f, path):
@@ -462,7 +343,7 @@ def write_ifc_result(model_path, out_path, scene: Scene, joint: Joint, perceived
     robot's pose estimate in the site model (default identity); robot_sigma_mm / _deg : its 1-sigma
     (default: the joint's expected robot uncertainty). Deterministic: the same inputs give the same bytes.
     """
-    from ..model.ifc import open_ifc
+    from ..model.ifc import ModelEditor, open_ifc
 
     _check_inputs(model_path, out_path, scene, joint, perceived, plan)
     T_sr, s_mm, s_deg = _robot_pose(joint, T_site_robot, robot_sigma_mm, robot_sigma_deg)
@@ -473,8 +354,9 @@ def write_ifc_result(model_path, out_path, scene: Scene, joint: Joint, perceived
     joint_el = f.by_guid(joint.id) if _has_guid(f, joint.id) else None
     if joint_el is None:
         raise OutputError(f"{model_path}: joint {joint.id} is not an element of this model")
-    add = _IfcAdder(f, joint)
-    mm = add.mm
+    # the one IFC editor (model/ifc.py); the results carry no owner history, so they stay deterministic
+    add = ModelEditor(f, f"writeback:{joint.id}", owner_history=False)
+    mm = add.scale
 
     # (1) the as-perceived bodies
     meshes = perceived_meshes(scene, joint, perceived)
@@ -503,12 +385,12 @@ def write_ifc_result(model_path, out_path, scene: Scene, joint: Joint, perceived
     tp = toolpath_of(plan)
     ann = None
     if tp.n:
-        ann = add.entity("IfcAnnotation", "toolpath", Name=f"Toolpath {joint.name}",
-                         Description=f"tool positions of the adapted fill of joint {joint.id}, robot frame",
-                         ObjectType=TOOLPATH_OBJECT_TYPE)
+        ann = add.create("IfcAnnotation", f"Toolpath {joint.name}", key="toolpath")
+        ann.Description = f"tool positions of the adapted fill of joint {joint.id}, robot frame"
+        ann.ObjectType = TOOLPATH_OBJECT_TYPE
         if f.schema != "IFC4":
             ann.PredefinedType = "USERDEFINED"
-        ann.ObjectPlacement = f.createIfcLocalPlacement(None, _axis2placement(f, T_sr, mm))
+        add.place(ann, T_sr)
         parent = _model_context(f, model_path)
         ctx = next((c for c in f.by_type("IfcGeometricRepresentationSubContext")
                     if c.ContextIdentifier == "Annotation" and c.ParentContext == parent and c.TargetView == "MODEL_VIEW"), None)
@@ -525,7 +407,7 @@ def write_ifc_result(model_path, out_path, scene: Scene, joint: Joint, perceived
         if curves:
             rep = f.createIfcShapeRepresentation(ctx, "Annotation", "Curve3D", curves)
             ann.Representation = f.createIfcProductDefinitionShape(None, None, [rep])
-        add.pset(ann, TOOLPATH_PSET, TOOLPATH_FIELDS, _toolpath_values(tp, joint.id), "toolpath")
+        add.pset(ann, TOOLPATH_PSET, _in_schema_order(TOOLPATH_PSET, _toolpath_values(tp, joint.id)), "toolpath")
         structure = next((r.RelatingStructure for r in getattr(joint_el, "ContainedInStructure", None) or ()), None)
         if structure is None:
             structure = next(iter(f.by_type("IfcBuildingStorey") or f.by_type("IfcSite") or ()), None)
@@ -534,9 +416,9 @@ def write_ifc_result(model_path, out_path, scene: Scene, joint: Joint, perceived
 
     # (3) the adapted task
     fig = result_figures(joint, perceived, plan, T_sr, s_mm, s_deg)
-    task = add.entity("IfcTask", "task", Name=f"Fill {joint.name} (adapted)", PredefinedType="USERDEFINED",
-                      ObjectType=ADAPTED_TASK_OBJECT_TYPE, IsMilestone=False,
-                      Description=f"{joint.fill.work_type} of joint {joint.name} adapted to the perceived joint")
+    task = add.create("IfcTask", f"Fill {joint.name} (adapted)", key="task", predefined_type="USERDEFINED")
+    task.ObjectType, task.IsMilestone = ADAPTED_TASK_OBJECT_TYPE, False
+    task.Description = f"{joint.fill.work_type} of joint {joint.name} adapted to the perceived joint"
     if "Duration" in fig:
         import ifcopenshell.util.date as ud
         from datetime import timedelta
@@ -544,7 +426,7 @@ def write_ifc_result(model_path, out_path, scene: Scene, joint: Joint, perceived
         task.TaskTime = f.create_entity("IfcTaskTime", Name="adapted", DurationType="WORKTIME",
                                         ScheduleDuration=ud.datetime2ifc(timedelta(seconds=round(fig["Duration"], 3)),
                                                                          "IfcDuration"))
-    add.pset(task, RESULT_PSET, RESULT_FIELDS, fig, "task")
+    add.pset(task, RESULT_PSET, _in_schema_order(RESULT_PSET, fig), "task")
     f.createIfcRelAssignsToProduct(add.guid("assigns"), None, None, None, [task], None, joint_el)
     design = _has_guid(f, joint.fill.task_id) and f.by_guid(joint.fill.task_id)
     if design:
@@ -594,9 +476,9 @@ class ResultReadBack:
 
 
 def _pset_values(obj, name, fields, mm, deg) -> dict:
-    from ..model.ifc import _psets_of
+    from ..model.ifc import psets_of
 
-    props = _psets_of(obj).get(name, {})
+    props = psets_of(obj).get(name, {})
     out = {}
     for fld in fields:
         e = props.get(fld.name)
@@ -679,7 +561,7 @@ def write_usd_result(model_path, out_path, scene: Scene, joint: Joint, perceived
     from pxr import Sdf, Usd, UsdGeom, Vt
 
     from ..model import model_format
-    from ..model.usd import _matrix, open_stage, write_usd
+    from ..model.usd import open_stage, usd_matrix, write_usd
 
     _check_inputs(model_path, out_path, scene, joint, perceived, plan)
     T_sr, s_mm, s_deg = _robot_pose(joint, T_site_robot, robot_sigma_mm, robot_sigma_deg)
@@ -707,7 +589,7 @@ def write_usd_result(model_path, out_path, scene: Scene, joint: Joint, perceived
         robot = UsdGeom.Xform.Define(stage, f"{jpath}/Robot")
         T = np.array(T_sr)
         T[:3, 3] /= scale
-        robot.AddTransformOp().Set(_matrix(T))
+        robot.AddTransformOp().Set(usd_matrix(T))
         from ..model.usd import safe_name
 
         UsdGeom.Scope.Define(stage, f"{jpath}/Robot/AsPerceived")
@@ -744,7 +626,7 @@ def write_usd_result(model_path, out_path, scene: Scene, joint: Joint, perceived
                 x = UsdGeom.Xform.Define(stage, f"{jpath}/Robot/Frames/W_{int(i):04d}")
                 Tt = np.array(Tt)
                 Tt[:3, 3] /= scale
-                x.AddTransformOp().Set(_matrix(Tt))
+                x.AddTransformOp().Set(usd_matrix(Tt))
         stage.GetRootLayer().Save()
     return Path(out_path)
 
@@ -755,7 +637,7 @@ def read_usd_result(path, joint_id: str | None = None) -> ResultReadBack:
     from pxr import Usd, UsdGeom
 
     from ..errors import ModelFileError
-    from ..model.usd import _from_matrix, open_stage
+    from ..model.usd import matrix_from_usd, open_stage
 
     stage = open_stage(path)
     scale = UsdGeom.GetStageMetersPerUnit(stage) * 1000.0
@@ -767,7 +649,7 @@ def read_usd_result(path, joint_id: str | None = None) -> ResultReadBack:
     fig = {k: (v if isinstance(v, (str, int, float)) else [float(x) for x in v])
            for k, v in jprim.GetCustomDataByKey("bimadapt:result").items()}
     robot = jprim.GetChild("Robot")
-    T = _from_matrix(UsdGeom.Xformable(robot).GetLocalTransformation(Usd.TimeCode.Default()), scale)
+    T = matrix_from_usd(UsdGeom.Xformable(robot).GetLocalTransformation(Usd.TimeCode.Default()), scale)
     curve = robot.GetChild("Toolpath")
     pv = UsdGeom.PrimvarsAPI(curve)
     get = lambda n: np.asarray(pv.GetPrimvar(n).Get()) if curve else np.array([])  # noqa: E731

@@ -91,13 +91,15 @@ def plane_coords(points) -> np.ndarray:
     return np.column_stack([rel @ e1, rel @ e2])
 
 
-def loft(sections) -> tuple[np.ndarray, np.ndarray]:
+def loft(sections, quads_together: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """A closed, watertight, outward-facing triangle mesh through a sequence of closed sections.
 
     sections : (m, k, 3) float, mm; m >= 2 sections of the same k-vertex simple polygon (same
         vertex order in every section), e.g. a workpiece's cross-section at m stations.
     Returns vertices (m * k, 3) float and faces (F, 3) int; side quads are split into two triangles
-    and both ends are capped.
+    and both ends are capped. quads_together: list each side quad's two triangles one after the
+    other (the write-back's order) rather than every quad's first triangle, then every second; the
+    same mesh either way, in another face order.
     """
     s = np.asarray(sections, dtype=np.float64)
     if s.ndim != 3 or s.shape[0] < 2 or s.shape[1] < 3 or s.shape[2] != 3:
@@ -110,7 +112,11 @@ def loft(sections) -> tuple[np.ndarray, np.ndarray]:
     b = np.roll(vid[:-1, :], -1, axis=1)
     c = np.roll(vid[1:, :], -1, axis=1)
     d = vid[1:, :]
-    sides = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    first, second = np.stack([a, b, c], -1), np.stack([a, c, d], -1)  # (m - 1, k, 3) each
+    if quads_together:
+        sides = np.stack([first, second], -2).reshape(-1, 3)
+    else:
+        sides = np.concatenate([first.reshape(-1, 3), second.reshape(-1, 3)])
     cap0 = triangulate_polygon(plane_coords(s[0]))
     cap1 = triangulate_polygon(plane_coords(s[-1]))
     # orient both caps like the side walls: a cap's boundary edges must run opposite to the side's

@@ -625,11 +625,11 @@ def _has_body(e) -> bool:
 
 
 def _existing_joint_pairs(f) -> set:
-    from .ifc import _psets_of
+    from .ifc import psets_of
 
     pairs = set()
     for rel in f.by_type("IfcRelConnectsWithRealizingElements"):
-        if any(S.PREFIX + "Joint" in _psets_of(r) for r in rel.RealizingElements or ()):
+        if any(S.PREFIX + "Joint" in psets_of(r) for r in rel.RealizingElements or ()):
             pairs.add(frozenset((rel.RelatingElement.GlobalId, rel.RelatedElement.GlobalId)))
     return pairs
 
@@ -719,12 +719,12 @@ def discover_joints(path, gap_mm=(2.0, 25.0), options: DiscoverOptions | None = 
     opt = replace(options or DiscoverOptions(), gap_mm=check_gap_range(gap_mm))
     f = open_ifc(path)
     joint_pset = S.PREFIX + "Joint"
-    from .ifc import _psets_of
+    from .ifc import psets_of
 
     skip = _NO_GEOMETRY + tuple(opt.never_loaded)
     elements = [
         e for e in f.by_type("IfcElement")
-        if _has_body(e) and not any(e.is_a(c) for c in skip) and joint_pset not in _psets_of(e)
+        if _has_body(e) and not any(e.is_a(c) for c in skip) and joint_pset not in psets_of(e)
     ]
     if not elements:
         raise GeometryError(f"{path}: no element with a Body representation to discover joints between")

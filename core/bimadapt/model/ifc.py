@@ -116,8 +116,9 @@ def angle_scale_to_deg(f) -> float:
     return math.degrees(1.0)
 
 
-def _psets_of(obj, path="") -> dict:
-    """{pset name: {property name: IfcProperty entity}} for an object or task."""
+def psets_of(obj, path="") -> dict:
+    """{pset name: {property name: IfcProperty entity}} for an object or task; MetadataError naming
+    ``path`` and the object when a property set holds a malformed property."""
     out = {}
     for rel in getattr(obj, "IsDefinedBy", None) or ():
         if not rel.is_a("IfcRelDefinesByProperties"):
@@ -433,7 +434,7 @@ class _Bounds(dict):
 
 def _read_joint(f, path, e, objects, mm, deg) -> Joint:
     label = _element_label(e)
-    rd = _Reader(path, _psets_of(e, path), f"joint {label}", mm, deg)
+    rd = _Reader(path, psets_of(e, path), f"joint {label}", mm, deg)
     J, P, C, U, F = (S.PREFIX + n for n in ("Joint", "ProcessTolerances", "ConstructionTolerances", "Uncertainty", "FillTask"))
 
     rels = [r for r in getattr(e, "IsConnectionRealization", None) or () if r.is_a("IfcRelConnectsWithRealizingElements")]
@@ -450,11 +451,11 @@ def _read_joint(f, path, e, objects, mm, deg) -> Joint:
         o for rel in getattr(e, "ReferencedBy", None) or () if rel.is_a("IfcRelAssignsToProduct")
         for o in rel.RelatedObjects if o.is_a("IfcTask")
     ]
-    fill_tasks = [t for t in tasks if S.PREFIX + "FillTask" in _psets_of(t, path)]
+    fill_tasks = [t for t in tasks if S.PREFIX + "FillTask" in psets_of(t, path)]
     if not fill_tasks:
         raise MetadataError(f"{path}: joint {label}: no IfcTask with {F} assigned to it (IfcRelAssignsToProduct)")
     task = fill_tasks[0]
-    tr = _Reader(path, _psets_of(task, path), f"task {_element_label(task)} of joint {e.GlobalId}", mm, deg)
+    tr = _Reader(path, psets_of(task, path), f"task {_element_label(task)} of joint {e.GlobalId}", mm, deg)
 
     joint = joint_from_metadata(
         _with_standard(rd), tr.get, id=e.GlobalId, name=e.Name or e.GlobalId, workpiece_a=a.GlobalId,
@@ -552,6 +553,7 @@ class _Writer:
         self.f = f = ifcopenshell.api.project.create_file(version=schema)
         self.counter = 0
         self.assigned = set()
+        self.before = set()  # ids of the entities the model had before (none: a new file)
         self.scale = {"MILLIMETRE": 1.0, "METRE": 1000.0}[length_unit]  # mm per unit
         self.deg = 1.0  # degrees per plane angle unit
         self.owner_history = None
@@ -590,9 +592,10 @@ class _Writer:
         return g
 
     def fix_guids(self):
-        """Give the entities that ifcopenshell.api created (with random GlobalIds) stable ones."""
+        """Give the entities that ifcopenshell.api created (with random GlobalIds) stable ones; the
+        model's own entities keep theirs."""
         for e in self.f.by_type("IfcRoot"):
-            if e.GlobalId not in self.assigned:
+            if e.id() not in self.before and e.GlobalId not in self.assigned:
                 e.GlobalId = self.guid(f"{e.is_a()}#{e.id()}")
 
     def create(self, ifc_class, name, key=None, predefined_type=None):
@@ -676,6 +679,8 @@ class _Writer:
             value = float(value) / self.deg
         if p.quantity == "text":
             return self.f.create_entity(p.ifc_type, str(value))
+        if p.quantity == "int":
+            return self.f.create_entity(p.ifc_type, int(value))
         return self.f.create_entity(p.ifc_type, float(value))
 
     def prop_entity(self, p: S.Prop, value):
@@ -746,21 +751,25 @@ def _standard_tolerances(w, e, jt: Joint, key) -> None:
                                       [e], ps)
 
 
-class _ModelEditor(_Writer):
-    """Adds bimadapt entities to an existing model (any schema, its own units), touching nothing in it.
+class ModelEditor(_Writer):
+    """Adds bimadapt entities to an existing model (any schema, its own units), touching nothing in it:
+    the one editor of discovery (add_joint) and the write-back (execute/writeback.py).
 
-    Entities are created directly (no ifcopenshell.api owner-history prompts), reusing the model's
-    first IfcOwnerHistory (mandatory in IFC2X3).
+    Entities are created directly (no ifcopenshell.api owner-history prompts) with deterministic
+    GlobalIds in ``namespace``, reusing the model's first IfcOwnerHistory (mandatory in IFC2X3), or
+    none when ``owner_history`` is False. Property values are written in the model's units from the
+    schema's Props (``pset``), so design and result psets share one code path.
     """
 
-    def __init__(self, f, namespace: str):
+    def __init__(self, f, namespace: str, owner_history: bool = True):
         import ifcopenshell.api
 
         self.api, self.f, self.name = ifcopenshell.api, f, namespace
         self.counter = 0
         self.assigned = set()
+        self.before = {e.id() for e in f.by_type("IfcRoot")}
         self.scale, self.deg = length_scale_to_mm(f), angle_scale_to_deg(f)
-        self.owner_history = next(iter(f.by_type("IfcOwnerHistory")), None)
+        self.owner_history = next(iter(f.by_type("IfcOwnerHistory")), None) if owner_history else None
         self.axis = self._axis_context()
 
     def _axis_context(self):
@@ -810,7 +819,7 @@ def add_joint(f, joint: Joint, element_a, element_b, *, key: str, namespace: str
     GlobalIds are deterministic in (``namespace``, ``key``). Returns (joint element, task); the caller
     places the joint in a spatial container and writes the file.
     """
-    return _add_joint(_ModelEditor(f, namespace), key, joint, element_a, element_b, ifc_class)
+    return _add_joint(ModelEditor(f, namespace), key, joint, element_a, element_b, ifc_class)
 
 
 def write_ifc(path, name: str, elements: list[ElementDesign], joints: list[JointDesign],

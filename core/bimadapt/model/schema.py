@@ -48,7 +48,9 @@ class Prop:
     kind: 'single' (IfcPropertySingleValue), 'bounded' (IfcPropertyBoundedValue: lower, upper),
     'list' (IfcPropertyListValue of ``size`` values), 'enum' (IfcPropertySingleValue IfcLabel
     restricted to ``enum``). quantity: 'length' and 'angle' convert with the model's units; 'fixed'
-    is read as stored, in ``unit``; 'text' for labels.
+    is read as stored, in ``unit``; 'int' (IfcInteger, results only) likewise; 'text' for labels.
+    The designed properties are PROPERTIES; the results written back, TOOLPATH_PROPERTIES and
+    RESULT_PROPERTIES (docs/writeback.md is generated from them).
     """
 
     pset: str
@@ -214,18 +216,86 @@ STANDARD_TOLERANCE_BASIS = "ASSEMBLY"  # Pset_Tolerance.ToleranceBasis written w
 CONNECTION_TYPES = ("ExpansionJoint", "ConstructionJoint", "EmbeddedPartsJoint", "TrussJoint")
 
 
+# ---------------------------------------------------------------------------------------------
+# The results written back into a new model (execute/writeback.py, docs/writeback.md)
+# ---------------------------------------------------------------------------------------------
+
+TOOLPATH_PSET = PREFIX + "Toolpath"
+RESULT_PSET = PREFIX + "FillResult"
+RESULT_PSETS = (TOOLPATH_PSET, RESULT_PSET)
+RESULT_IFC_TYPES = {"length": "IfcLengthMeasure", "angle": "IfcPlaneAngleMeasure", "fixed": "IfcReal", "int": "IfcInteger",
+                    "text": "IfcLabel"}
+
+
+def _result(pset: str, name: str, quantity: str, unit: str, doc: str, kind: str = "single") -> Prop:
+    """A written result property: never required, its IFC type given by its quantity; a 'list' holds
+    one value per waypoint or a fixed-size tuple (size 0: any length)."""
+    return Prop(pset, name, kind, RESULT_IFC_TYPES[quantity], quantity, unit, doc, required=False, size=0)
+
+
+TOOLPATH_PROPERTIES: tuple[Prop, ...] = (
+    _result(TOOLPATH_PSET, "JointId", "text", "-", "Id of the joint (GlobalId in IFC, prim path in USD)."),
+    _result(TOOLPATH_PSET, "Frame", "text", "-", "Frame of the curve and the angles: 'robot' (the annotation's placement is T_site_robot)."),
+    _result(TOOLPATH_PSET, "WaypointIndex", "int", "-", "Plan waypoint (profile) index of each curve point.", "list"),
+    _result(TOOLPATH_PSET, "Segment", "int", "-", "Planned segment of each waypoint (0-based); one curve per segment.", "list"),
+    _result(TOOLPATH_PSET, "Station", "length", "mm", "Station along the joint.", "list"),
+    _result(TOOLPATH_PSET, "A", "angle", "deg", "KUKA A (about Z) of the tool frame, robot frame.", "list"),
+    _result(TOOLPATH_PSET, "B", "angle", "deg", "KUKA B (about Y) of the tool frame, robot frame.", "list"),
+    _result(TOOLPATH_PSET, "C", "angle", "deg", "KUKA C (about X) of the tool frame, robot frame.", "list"),
+    _result(TOOLPATH_PSET, "Speed", "fixed", "mm/s", "Planned path speed.", "list"),
+    _result(TOOLPATH_PSET, "Area", "fixed", "mm2", "Planned fill area (eq 4.14).", "list"),
+)
+
+RESULT_PROPERTIES: tuple[Prop, ...] = (
+    _result(RESULT_PSET, "JointId", "text", "-", "Id of the joint."),
+    _result(RESULT_PSET, "DesignTaskId", "text", "-", "Id of the designed fill task this result adapts."),
+    _result(RESULT_PSET, "PlanStatus", "text", "-", "PLANNED (every waypoint ok), PARTIAL (some waypoints not ok) or REFUSED."),
+    _result(RESULT_PSET, "JointLength", "length", "mm", "Length of the planned path."),
+    _result(RESULT_PSET, "FillVolume", "fixed", "mm3", "Planned fill volume (integral of the section area)."),
+    _result(RESULT_PSET, "PredictedVolume", "fixed", "mm3", "Predicted deposited volume."),
+    _result(RESULT_PSET, "VolumeSigma", "fixed", "mm3", "1-sigma of the predicted volume."),
+    _result(RESULT_PSET, "SpecificVolume", "fixed", "mm3/g", "Specific volume of the filler."),
+    _result(RESULT_PSET, "CaulkMass", "fixed", "g", "Filler mass: predicted volume / specific volume."),
+    _result(RESULT_PSET, "CaulkMassSigma", "fixed", "g", "1-sigma of the filler mass."),
+    _result(RESULT_PSET, "Duration", "fixed", "s", "Duration of the fill path."),
+    _result(RESULT_PSET, "ProfilesTotal", "int", "-", "Profiles in the scan."),
+    _result(RESULT_PSET, "ProfilesFitted", "int", "-", "Profiles whose workpieces were fitted without a gross mismatch."),
+    _result(RESULT_PSET, "WaypointsPlanned", "int", "-", "Waypoints with a tool frame."),
+    _result(RESULT_PSET, "RegistrationRms", "length", "mm", "Median RMS residual of the workpiece fits (registration quality)."),
+    _result(RESULT_PSET, "RegistrationInlierShare", "fixed", "1", "Median share of a workpiece's points supporting its fit."),
+    _result(RESULT_PSET, "PerceptionPosition2Sigma", "length", "mm", "Largest 2-sigma of the perceived gap centre over the fitted profiles."),
+    _result(RESULT_PSET, "PerceptionOrientation2Sigma", "angle", "deg", "Largest 2-sigma of the perceived opening angle."),
+    _result(RESULT_PSET, "ProcessToleranceCheck", "text", "-", "PASS when no fitted profile is uncertain beyond the process tolerances, else FAIL."),
+    _result(RESULT_PSET, "ConstructionVerdict", "text", "-", "WITHIN when every fitted profile is within the construction tolerances, else BEYOND (a quality verdict, never a refusal)."),
+    _result(RESULT_PSET, "MaxDeviationPosition", "length", "mm", "Largest as-built offset of the gap centre from the design."),
+    _result(RESULT_PSET, "MaxDeviationAngle", "angle", "deg", "Largest as-built opening angle against the design (absolute)."),
+    _result(RESULT_PSET, "WidthMin", "length", "mm", "Smallest perceived gap width."),
+    _result(RESULT_PSET, "WidthMax", "length", "mm", "Largest perceived gap width."),
+    _result(RESULT_PSET, "RobotPosition", "length", "mm", "Robot pose estimate T_site_robot: translation (x, y, z).", "list"),
+    _result(RESULT_PSET, "RobotOrientation", "angle", "deg", "Robot pose estimate T_site_robot: KUKA (A, B, C).", "list"),
+    _result(RESULT_PSET, "RobotPositionSigma", "length", "mm", "1-sigma of the robot pose estimate's position."),
+    _result(RESULT_PSET, "RobotOrientationSigma", "angle", "deg", "1-sigma of the robot pose estimate's orientation."),
+)
+
+
+def result_rows(pset: str) -> list[str]:
+    """The Markdown table rows (property, IFC value, IFC type, unit, meaning) of a result pset."""
+    kinds = {"single": "IfcPropertySingleValue", "list": "IfcPropertyListValue"}
+    return [f"| {p.name} | {kinds[p.kind]} | {p.ifc_type} | {p.unit} | {p.doc} |" for p in props(pset)]
+
+
 def standard_for(pset: str, name: str) -> StandardProp | None:
     """The standard property meaning the same as our (pset, name), if any."""
     return next((sp for sp in STANDARD_PROPERTIES if sp.ours == (pset, name)), None)
 
 
 def props(pset: str) -> tuple[Prop, ...]:
-    """The properties of ``pset``, in schema order."""
-    return tuple(p for p in PROPERTIES if p.pset == pset)
+    """The properties of ``pset`` (designed or result), in schema order."""
+    return tuple(p for p in PROPERTIES + TOOLPATH_PROPERTIES + RESULT_PROPERTIES if p.pset == pset)
 
 
 def prop(pset: str, name: str) -> Prop:
-    for p in PROPERTIES:
+    for p in PROPERTIES + TOOLPATH_PROPERTIES + RESULT_PROPERTIES:
         if p.pset == pset and p.name == name:
             return p
     raise KeyError(f"{pset}.{name}")
@@ -436,6 +506,12 @@ def metadata_markdown() -> str:
             L.append(f"| {p.name} | {kind} | {p.ifc_type} | {p.unit or '-'} | {req} | {default} | "
                      f"{', '.join(p.enum) or '-'} | `{p.usd_name}` ({p.usd_type}) | {p.doc} |")
         L.append("")
+    L += ["## Results written back (never read as design)", "",
+          "The write-back adds these property sets to a NEW model (see [writeback.md](writeback.md)); they are",
+          "Props of this module like the ones above, and writeback.md is generated from the same table.", ""]
+    for pset, on in ((TOOLPATH_PSET, "the toolpath IfcAnnotation"), (RESULT_PSET, "the adapted IfcTask")):
+        L += [f"### {pset} (on {on})", "", "| property | IFC value | IFC type | unit | meaning |", "|---|---|---|---|---|"]
+        L += result_rows(pset) + [""]
     return "\n".join(L)
 
 

@@ -56,14 +56,16 @@ def _usd_value(p: S.Prop, value, scale: float):
     return float(value) * k
 
 
-def _matrix(T) -> "object":
+def usd_matrix(T) -> "object":
+    """The Gf.Matrix4d of a (4, 4) pose T (in stage units). USD matrices are row-major with row
+    vectors: the transpose of our column convention."""
     from pxr import Gf
 
-    # USD matrices are row-major with row vectors: the transpose of our column convention.
     return Gf.Matrix4d(np.asarray(T, dtype=np.float64).T.tolist())
 
 
-def _from_matrix(m, scale: float) -> np.ndarray:
+def matrix_from_usd(m, scale: float) -> np.ndarray:
+    """(4, 4) pose in mm of a Gf.Matrix4d ``m`` in stage units; ``scale``: mm per stage unit."""
     T = np.array(m, dtype=np.float64).T
     T[:3, 3] *= scale
     return T
@@ -100,7 +102,7 @@ def write_usd(path, scene: Scene, meters_per_unit: float = 0.001, up_axis: str =
                 name += "_"
             used.add(name)
             xf = UsdGeom.Xform.Define(stage, f"/World/Workpieces/{name}")
-            xf.AddTransformOp().Set(_matrix(_scaled(obj.T_world_object, scale)))
+            xf.AddTransformOp().Set(usd_matrix(_scaled(obj.T_world_object, scale)))
             mesh = UsdGeom.Mesh.Define(stage, f"/World/Workpieces/{name}/Body")
             local = (invert(obj.T_world_object) @ np.column_stack([obj.vertices, np.ones(len(obj.vertices))]).T).T[:, :3]
             mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy((local / scale).astype(np.float32)))
@@ -118,7 +120,7 @@ def write_usd(path, scene: Scene, meters_per_unit: float = 0.001, up_axis: str =
         for jid, joint in sorted(scene.joints.items(), key=lambda kv: kv[1].name):
             name = safe_name(joint.name)
             xf = UsdGeom.Xform.Define(stage, f"/World/Joints/{name}")
-            xf.AddTransformOp().Set(_matrix(_scaled(joint.T_world_joint, scale)))
+            xf.AddTransformOp().Set(usd_matrix(_scaled(joint.T_world_joint, scale)))
             prim = xf.GetPrim()
             prim.SetCustomDataByKey("bimadapt:sourceId", jid)
             values = joint_property_values(joint)
@@ -243,7 +245,7 @@ def _mesh_world(path, prim, cache, scale) -> tuple[np.ndarray, np.ndarray]:
         f = idx[start:start + c]
         tris.extend((f[0], f[i], f[i + 1]) for i in range(1, c - 1))
         start += c
-    M = _from_matrix(cache.GetLocalToWorldTransform(prim), scale)
+    M = matrix_from_usd(cache.GetLocalToWorldTransform(prim), scale)
     M[:3, :3] *= 1.0  # rotation unchanged; points scale below
     v = pts * scale
     v = v @ M[:3, :3].T + M[:3, 3]
@@ -269,7 +271,7 @@ def read_usd(path) -> Scene:
             pid = str(prim.GetPath())
             parent = prim.GetParent()
             name = parent.GetName() if prim.GetName() == "Body" else prim.GetName()
-            T = _from_matrix(cache.GetLocalToWorldTransform(parent if prim.GetName() == "Body" else prim), scale)
+            T = matrix_from_usd(cache.GetLocalToWorldTransform(parent if prim.GetName() == "Body" else prim), scale)
             objects[pid] = Workpiece(id=pid, name=name, type="UsdGeomMesh", vertices=v, faces=f, T_world_object=T)
         if prim.HasAPI("BimAdaptJointAPI") or any(a == "BimAdaptJointAPI" for a in prim.GetAppliedSchemas()):
             joints_prims.append(prim)
@@ -299,7 +301,7 @@ def _read_joint(path, prim, cache, scale, objects) -> Joint:
     cd = prim.GetCustomData()
     return joint_from_metadata(
         g, g, id=str(prim.GetPath()), name=prim.GetName(), workpiece_a=wp[0], workpiece_b=wp[1],
-        T_world_joint=_from_matrix(cache.GetLocalToWorldTransform(prim), scale),
+        T_world_joint=matrix_from_usd(cache.GetLocalToWorldTransform(prim), scale),
         task_id=str(cd.get("bimadapt:taskId", "")), task_name=str(cd.get("bimadapt:taskName", "")),
         where=f"{path}: joint {prim.GetPath()}",
     )
