@@ -8,6 +8,7 @@ TYPE_CHECKING: a lazy import keeps a cycle out of import time, not out of the de
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from pathlib import Path
 
@@ -23,6 +24,7 @@ KNOWN_CYCLES = (
 )
 
 
+@functools.cache
 def _modules() -> dict[str, Path]:
     out = {}
     for p in sorted(PACKAGE.rglob("*.py")):
@@ -31,6 +33,12 @@ def _modules() -> dict[str, Path]:
             parts.pop()
         out[".".join(parts)] = p
     return out
+
+
+@functools.cache
+def _package_imports() -> dict[str, set[str]]:
+    """The package's import graph, parsed once per test session."""
+    return _imports(_modules())
 
 
 def _imports(mods: dict[str, Path]) -> dict[str, set[str]]:
@@ -140,14 +148,14 @@ def test_every_module_has_a_layer():
 def test_no_upward_import():
     mods = _modules()
     layer = _layer_of(mods, _layers())
-    edges = _imports(mods)
+    edges = _package_imports()
     upward = sorted(f"{m} (layer {layer[m] + 1}) imports {t} (layer {layer[t] + 1})"
                     for m, ts in edges.items() for t in ts if m in layer and t in layer and layer[t] > layer[m])
     assert not upward, "imports from a higher layer:\n" + "\n".join(upward)
 
 
 def test_no_import_cycle():
-    cycles = [c for c in _cycles(_imports(_modules())) if not _known(c)]
+    cycles = [c for c in _cycles(_package_imports()) if not _known(c)]
     assert not cycles, f"import cycles: {cycles}"
 
 
