@@ -13,7 +13,16 @@ remaining error causes at points of the field of view, x in +-80 mm, z in 400..6
 of seeds whose per-axis errors lie within 2 of the stated sigmas, and the CPU time per calibration.
 Target (issue 18): p95 <= 0.01 mm and <= 0.005 deg in the realistic condition.
 
-    .venv/bin/python scripts/bench_calibration.py [--seeds 20] [--json out.json]
+    .venv/bin/python scripts/bench_calibration.py [--seeds 20] [--artefact sphere:d=50] [--weighting gls|ols]
+        [--bound] [--json out.json]
+
+``--bound`` prints what the robot's repeatability alone allows: the Cramer-Rao bound of the plan
+(bimadapt.sense.handeye.plan_bound: the linearised covariance of the best unbiased estimate from
+these profiles, the sensor noise and the repeatability on every pose) for 30 poses and more, and a
+bound that holds for ANY plan and artefact: even a perfect measurement of every pose's sensor pose
+leaves the hand-eye error at the mean of the poses' repeatability errors, 1-sigma 0.03 mm / sqrt(n)
+and 0.01 deg / sqrt(n) per axis, so the p95 of its norm is sqrt(chi2_3(0.95)) = 2.80 times that.
+A condition "robot noise only" (no sensor noise) is the Monte Carlo of the same.
 
 ``--specimens`` then runs the five specimen-realistic cases of ``bimadapt bench`` twice: with the
 bench's fixed hand-eye error (0.05 mm / 0.02 deg, random directions) and with that error replaced
@@ -34,27 +43,36 @@ import numpy as np
 
 from bimadapt.frames import invert
 from bimadapt.model.cell import default_cell
-from bimadapt.sense.artefact import Sphere
-from bimadapt.sense.handeye import CalibrationRefused, HandEyeOptions, calibrate_hand_eye, hand_eye_error
-from bimadapt.sense.handeye_sim import DEFAULT_AT, flange_poses, simulate_calibration
+from bimadapt.sense.artefact import Sphere, parse_artefact
+from bimadapt.sense.handeye import CalibrationRefused, HandEyeOptions, calibrate_hand_eye, hand_eye_error, plan_bound
+from bimadapt.sense.handeye_plan import plan_poses
+from bimadapt.sense.handeye_sim import DEFAULT_AT, artefact_pose, artefact_profiles, flange_poses, simulate_calibration
 
 HELD_OUT = 1000
-CONDITIONS = {"realistic": (0.03, 0.01), "translation jitter only": (0.03, 0.0), "ideal robot": (0.0, 0.0)}
+CONDITIONS = {"realistic": (0.03, 0.01, 1.0), "robot noise only": (0.03, 0.01, 0.0),
+              "translation jitter only": (0.03, 0.0, 1.0), "ideal robot": (0.0, 0.0, 1.0)}
+"""name: (repeatability mm, deg, sensor noise scale)."""
+CHI3_95 = 2.7955
+"""sqrt of the chi-square (3 degrees of freedom) 95 % quantile: p95 of a 3-D Gaussian's norm / sigma."""
 WORK = np.array([[x, 0.0, z, 1.0] for x in (-80.0, 0.0, 80.0) for z in (400.0, 500.0, 600.0)])
 
 
-def calibration_errors(seeds, pose_sigma_mm, pose_sigma_deg, n_poses=30):
+def calibration_errors(seeds, pose_sigma_mm, pose_sigma_deg, n_poses=30, noise_scale=1.0, artefact=Sphere(50.0),
+                       weighting="gls"):
     cell = default_cell()
-    sphere = Sphere(50.0)
+    sphere = artefact
     rows = []
     for seed in seeds:
         sim = simulate_calibration(cell, sphere, DEFAULT_AT, n_poses=n_poses, seed=seed, hand_eye_error=None,
-                                   pose_sigma_mm=pose_sigma_mm, pose_sigma_deg=pose_sigma_deg)
+                                   pose_sigma_mm=pose_sigma_mm, pose_sigma_deg=pose_sigma_deg, noise_scale=noise_scale)
         Tbf, T_b = flange_poses(sim.scan)
+        rough = sim.scan.meta["calibration"].get("T_base_artefact")
         c0 = time.process_time()
         try:
+            opts = HandEyeOptions(sensor_sigma_mm=max(0.02 * noise_scale, 1e-3), pose_sigma_mm=pose_sigma_mm,
+                                  pose_sigma_deg=pose_sigma_deg, weighting=weighting)
             res = calibrate_hand_eye(Tbf, [sim.scan.profile(i) for i in range(sim.scan.n_profiles)], T_b, sphere,
-                                     HandEyeOptions(pose_sigma_mm=pose_sigma_mm, pose_sigma_deg=pose_sigma_deg))
+                                     opts, T_base_artefact=None if rough is None else np.array(rough))
         except CalibrationRefused as e:
             rows.append({"seed": seed, "refused": str(e)})
             continue
@@ -132,20 +150,55 @@ def specimens(rows):
     return out
 
 
+def bounds(artefact, poses=(30, 60, 100, 200), rng=np.random.default_rng(0)):
+    """The plan's Cramer-Rao bound (realistic noise, and robot noise alone) and the plan-free bound."""
+    cell = default_cell()
+    T_b = cell.sensor.T_flange_sensor
+    Ta = artefact_pose(DEFAULT_AT)
+    out = []
+    for n in poses:
+        plan = plan_poses(Ta, artefact, cell.sensor.spec, T_b, n)
+        profiles = artefact_profiles(artefact, Ta, plan.T_base_sensor, cell.sensor.spec)
+        for label, opts in (("realistic", HandEyeOptions()), ("robot noise only", HandEyeOptions(sensor_sigma_mm=1e-6))):
+            C = plan_bound(plan.T_base_flange, profiles, T_b, artefact, Ta, opts)
+            p95 = [float(np.percentile(np.linalg.norm(rng.multivariate_normal(np.zeros(3), C[a:a + 3, a:a + 3], 20000),
+                                                      axis=1), 95)) for a in (0, 3)]
+            out.append({"poses": n, "noise": label, "sigma_mm": np.sqrt(np.diag(C)[:3]).tolist(),
+                        "sigma_deg": np.sqrt(np.diag(C)[3:6]).tolist(), "p95_mm": p95[0], "p95_deg": p95[1],
+                        "any_plan_p95_mm": CHI3_95 * 0.03 / np.sqrt(n), "any_plan_p95_deg": CHI3_95 * 0.01 / np.sqrt(n)})
+            o = out[-1]
+            print(f"  {n:3d} poses, {label:16s}: plan's bound sigma {np.round(o['sigma_mm'], 4)} mm "
+                  f"{np.round(o['sigma_deg'], 4)} deg, p95 {o['p95_mm']:.4f} mm / {o['p95_deg']:.4f} deg; "
+                  f"any plan >= {o['any_plan_p95_mm']:.4f} mm / {o['any_plan_p95_deg']:.4f} deg", flush=True)
+    n_mm = int(np.ceil((CHI3_95 * 0.03 / 0.01) ** 2))
+    n_deg = int(np.ceil((CHI3_95 * 0.01 / 0.005) ** 2))
+    print(f"  any plan and artefact: p95 <= 0.01 mm needs >= {n_mm} poses, <= 0.005 deg >= {n_deg} poses "
+          "(0.03 mm / 0.01 deg repeatability; a perfect view of every pose)")
+    return {"plans": out, "poses_needed_mm": n_mm, "poses_needed_deg": n_deg}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--json", default=None)
     ap.add_argument("--specimens", action="store_true", help="also the five specimen-realistic plans")
-    ap.add_argument("--realistic-only", action="store_true", help="skip the two context conditions")
+    ap.add_argument("--realistic-only", action="store_true", help="skip the context conditions")
+    ap.add_argument("--artefact", default="sphere:d=50", help="sphere:d=50, step:h=20 or plate:d=30,t=10")
+    ap.add_argument("--weighting", default="gls", choices=("gls", "ols"))
+    ap.add_argument("--bound", action="store_true", help="print the Cramer-Rao bounds first")
     args = ap.parse_args(argv)
-    print(f"load average {os.getloadavg()[0]:.1f} (times are CPU seconds of this process)")
+    artefact = parse_artefact(args.artefact)
+    print(f"load average {os.getloadavg()[0]:.1f} (times are CPU seconds of this process); {artefact.spec}, "
+          f"{args.weighting}")
     seeds = range(HELD_OUT, HELD_OUT + args.seeds)
     report = {}
-    for cname, (mm, deg) in CONDITIONS.items():
+    if args.bound:
+        print("bounds (the bench's plan at the nominal truth):")
+        report["bounds"] = bounds(artefact)
+    for cname, (mm, deg, noise) in CONDITIONS.items():
         if args.realistic_only and cname != "realistic":
             continue
-        rows = calibration_errors(seeds, mm, deg)
+        rows = calibration_errors(seeds, mm, deg, noise_scale=noise, artefact=artefact, weighting=args.weighting)
         s = summarise(rows)
         report[cname] = {"summary": s, "rows": rows}
         print(f"{cname:24s} n={s['n']} refused={s['refused']}  p50 {s['p50_mm']:.4f} mm / {s['p50_deg']:.5f} deg  "

@@ -109,15 +109,18 @@ def _cmd_joints(args) -> int:
     return EXIT_OK
 
 
-def _floats(text: str, n: int, option: str) -> list[float]:
+def _floats(text: str, n, option: str) -> list[float]:
+    """n numbers (an int, or a tuple of the counts accepted) from 'a,b,c'; BimAdaptError naming the option."""
     from . import BimAdaptError
 
+    counts = (n,) if isinstance(n, int) else tuple(n)
     try:
         vals = [float(v) for v in text.split(",")]
     except ValueError:
         vals = []
-    if len(vals) != n or not all(math.isfinite(v) for v in vals):
-        raise BimAdaptError(f"{option}: expected {n} comma-separated finite numbers, got '{text}'")
+    if len(vals) not in counts or not all(math.isfinite(v) for v in vals):
+        raise BimAdaptError(f"{option}: expected {' or '.join(map(str, counts))} comma-separated finite numbers, "
+                            f"got '{text}'")
     return vals
 
 
@@ -297,24 +300,27 @@ def _cmd_cell_register(args) -> int:
 def _cmd_cell_calibrate(args) -> int:
     from .sense.handeye import calibrate_cell
 
-    cell, res = calibrate_cell(args.cell, args.scans, args.output, artefact=args.artefact)
+    at = _floats(args.at, (3, 4), "--at") if args.at else None
+    cell, res = calibrate_cell(args.cell, args.scans, args.output, artefact=args.artefact, at=at)
     m = cell.sensor.mount
     print(f"{args.output}: hand-eye from {res.n_poses} poses ({res.n_points} points): mount "
           f"{{X {m.x:.4f}, Y {m.y:.4f}, Z {m.z:.4f}, A {m.a:.5f}, B {m.b:.5f}, C {m.c:.5f}}}")
     print(f"  1-sigma {', '.join(f'{v:.4f}' for v in res.sigma_mm)} mm, {', '.join(f'{v:.5f}' for v in res.sigma_deg)} deg; "
           f"residual RMS {res.residual_rms_mm:.4f} mm (expected {res.expected_rms_mm:.4f}); condition number "
-          f"{res.condition_number:.3g}; fitted diameter {res.fitted_diameter_mm:.3f} mm")
+          f"{res.condition_number:.3g}; fitted size {res.fitted_diameter_mm:.3f} mm ({cell.sensor.calibration.artefact})")
     return EXIT_OK
 
 
 def _cmd_cell_plan(args) -> int:
     from .sense.handeye_plan import write_calibration_plan
 
-    at = _floats(args.at, 3, "--at")
+    at = _floats(args.at, (3, 4), "--at")
     out = write_calibration_plan(args.cell, args.artefact, at, args.output, n=args.n)
-    print(f"{args.output}: {out['poses']} flange poses ({out['seen']} see the sphere), all within the "
+    print(f"{args.output}: {out['poses']} flange poses ({out['seen']} see the artefact), all within the "
           f"{out['reach_mm']:g} mm reach; condition number {out['condition_number']:.3g}; "
           + ", ".join(Path(f).name for f in out["files"]))
+    print(f"  best 1-sigma this plan allows (sensor noise, 0.03 mm / 0.01 deg repeatability): "
+          f"{', '.join(f'{v:.4f}' for v in out['sigma_mm'])} mm, {', '.join(f'{v:.4f}' for v in out['sigma_deg'])} deg")
     return EXIT_OK
 
 
@@ -323,7 +329,7 @@ def _cmd_cell_simulate(args) -> int:
     from .sense.handeye_sim import write_simulated_calibration
 
     err = _floats(args.hand_eye_error, 2, "--hand-eye-error") if args.hand_eye_error else None
-    at = _floats(args.at, 3, "--at") if args.at else None
+    at = _floats(args.at, (3, 4), "--at") if args.at else None
     sim, files = write_simulated_calibration(args.cell, args.artefact, args.output, at=at, n_poses=args.poses,
                                              seed=args.seed, hand_eye_error=err, realistic=not args.ideal)
     mm, deg = hand_eye_error(sim.T_flange_sensor_believed, sim.T_flange_sensor_true)
@@ -336,9 +342,13 @@ def _cell_parser(verb: str) -> argparse.ArgumentParser:
     c = argparse.ArgumentParser(prog=f"bimadapt cell {verb}")
     c.add_argument("--cell", required=True, metavar="CELL.toml")
     if verb == "calibrate-sensor":
-        c.description = "hand-eye calibration of the profiler from scans of a sphere; writes a NEW cell file"
+        c.description = ("hand-eye calibration of the profiler from scans of a sphere, a step block or a plate "
+                         "with a hole; writes a NEW cell file")
         c.add_argument("scans", nargs="+", metavar="SCAN")
-        c.add_argument("--artefact", default=None, metavar="sphere:d=MM", help="default: named in the scans")
+        c.add_argument("--artefact", default=None, metavar="sphere:d=MM|step:h=MM|plate:d=MM,t=MM", help="default: named in the scans")
+        c.add_argument("--at", default=None, metavar="X,Y,Z[,A]",
+                       help="a step block's or plate's rough place (mm, its turn A about the vertical in deg); "
+                            "default: meta.calibration.T_base_artefact of the scan")
         c.add_argument("-o", "--output", required=True, metavar="NEW_CELL.toml")
         c.set_defaults(func=_cmd_cell_calibrate)
     elif verb == "register-bases":
@@ -351,16 +361,18 @@ def _cell_parser(verb: str) -> argparse.ArgumentParser:
         c.add_argument("-o", "--output", required=True, metavar="NEW_CELL.toml")
         c.set_defaults(func=_cmd_cell_register)
     elif verb == "plan-calibration":
-        c.description = "flange poses to scan a calibration sphere from: a CSV and a KRL program"
-        c.add_argument("--artefact", default="sphere:d=50", metavar="sphere:d=MM")
-        c.add_argument("--at", required=True, metavar="X,Y,Z", help="the sphere's centre in the robot's $WORLD, mm")
+        c.description = "flange poses to scan a calibration artefact from: a CSV and a KRL program"
+        c.add_argument("--artefact", default="sphere:d=50", metavar="sphere:d=MM|step:h=MM|plate:d=MM,t=MM")
+        c.add_argument("--at", required=True, metavar="X,Y,Z[,A]",
+                       help="the sphere's centre (a step block's or plate's origin, A its turn about the vertical, "
+                            "deg) in the robot's $WORLD, mm")
         c.add_argument("-n", type=int, default=30, help="number of poses (default 30)")
         c.add_argument("-o", "--output", required=True, metavar="DIR")
         c.set_defaults(func=_cmd_cell_plan)
     else:
-        c.description = "simulated calibration scans of a sphere from a cell whose true hand-eye differs"
-        c.add_argument("--artefact", default="sphere:d=50", metavar="sphere:d=MM")
-        c.add_argument("--at", default=None, metavar="X,Y,Z", help="sphere centre, mm (default 1500,0,300)")
+        c.description = "simulated calibration scans of an artefact from a cell whose true hand-eye differs"
+        c.add_argument("--artefact", default="sphere:d=50", metavar="sphere:d=MM|step:h=MM|plate:d=MM,t=MM")
+        c.add_argument("--at", default=None, metavar="X,Y,Z[,A]", help="artefact's place, mm (default 1500,0,300)")
         c.add_argument("--poses", type=int, default=30)
         c.add_argument("--seed", type=int, default=0)
         c.add_argument("--hand-eye-error", default=None, metavar="MM,DEG",

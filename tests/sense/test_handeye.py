@@ -114,3 +114,49 @@ def test_artefact_specs():
     for bad in ("cube:a=3", "sphere", "sphere:d=-1", "sphere:r=2", "sphere:d=x"):
         with pytest.raises(ArtefactSpecError, match="--artefact"):
             parse_artefact(bad)
+
+
+@pytest.mark.parametrize("spec", ["step:h=20", "plate:d=30,t=10"])
+def test_the_step_block_and_the_plate_round_trip_recovers_the_true_hand_eye(cell, spec):
+    art = parse_artefact(spec)
+    sim = simulate_calibration(cell, art, AT, n_poses=16, seed=7, hand_eye_error=(2.0, 1.0),
+                               pose_sigma_mm=0.0, pose_sigma_deg=0.0)
+    Tbf, T_believed = flange_poses(sim.scan)
+    rough = np.array(sim.scan.meta["calibration"]["T_base_artefact"])
+    assert np.linalg.norm(rough[:3, 3] - sim.T_base_artefact[:3, 3]) > 0.5  # the artefact's pose is found too
+    opts = HandEyeOptions(pose_sigma_mm=0.0, pose_sigma_deg=0.0, max_points=40)
+    res = calibrate_hand_eye(Tbf, _profiles(sim.scan), T_believed, art, opts, T_base_artefact=rough)
+    mm, deg = hand_eye_error(res.T_flange_sensor, sim.T_flange_sensor_true)
+    assert mm < 0.03 and deg < 0.005
+    assert res.condition_number < 100
+    assert abs(res.fitted_diameter_mm - art.size_mm) < 0.02
+    # a wrong size (the step 1 mm higher, the hole 1 mm wider) is refused, never returned
+    wrong = parse_artefact(spec.replace("h=20", "h=21").replace("d=30", "d=31"))
+    with pytest.raises(CalibrationRefused) as e:
+        calibrate_hand_eye(Tbf, _profiles(sim.scan), T_believed, wrong, opts, T_base_artefact=rough)
+    assert e.value.reason in (Refusal.WRONG_SIZE, Refusal.RESIDUALS)
+
+
+def test_more_artefact_specs():
+    assert parse_artefact("step:h=20").spec == "step:h=20"
+    assert parse_artefact("plate:t=10,d=30").spec == "plate:d=30,t=10"
+    for bad in ("step:d=3", "step", "plate:d=30", "plate:d=30,t=0", "step:h=1e9"):
+        with pytest.raises(ArtefactSpecError, match="--artefact"):
+            parse_artefact(bad)
+
+
+def test_the_cramer_rao_bound_is_what_generalised_least_squares_reports(cell, realistic):
+    from bimadapt.sense.handeye import plan_bound
+    from bimadapt.sense.handeye_plan import plan_poses
+    from bimadapt.sense.handeye_sim import sphere_profiles
+
+    Tbf, T_believed = flange_poses(realistic.scan)
+    gls = calibrate_hand_eye(Tbf, _profiles(realistic.scan), T_believed, Sphere(50.0))
+    ols = calibrate_hand_eye(Tbf, _profiles(realistic.scan), T_believed, Sphere(50.0), HandEyeOptions(weighting="ols"))
+    # the bound at the truth with noise-free profiles ~ the GLS covariance at its solution; OLS states more
+    plan = plan_poses(AT, Sphere(50.0), cell.sensor.spec, T_believed, 30)
+    T_true_bs = plan.T_base_flange @ realistic.T_flange_sensor_true
+    C = plan_bound(plan.T_base_flange, sphere_profiles(Sphere(50.0), AT, T_true_bs, cell.sensor.spec),
+                   realistic.T_flange_sensor_true, Sphere(50.0), np.array(AT))
+    assert np.sqrt(np.diag(C)[:3]) == pytest.approx(gls.sigma_mm, rel=0.25)
+    assert np.all(ols.sigma_mm >= 0.95 * gls.sigma_mm) and ols.position_sigma_mm > 1.1 * gls.position_sigma_mm

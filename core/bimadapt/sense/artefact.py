@@ -6,7 +6,17 @@ numbers) is unknown besides the hand-eye transform. Precision spheres (grade G10
 3290) are round to a micrometre, far below the profiler's noise. A matte finish (sandblasted
 ceramic or steel, or a painted ball) is needed for a laser triangulation sensor.
 
-Spec strings (CLI and scan metadata): ``sphere:d=50`` (diameter in mm).
+Two alternatives for a cell without a sphere: a **step block** (two parallel faces ``h`` apart
+joined by a riser; ground blocks are flat to a micrometre) and a **plate with a hole** (a flat plate
+of thickness ``t`` with a bored through hole of diameter ``d``). Each is described by its section, a
+polyline in (u, z) of its artefact frame (z up out of the top face): the step block is that
+section extruded along x (u = y; the block's ends are not scanned, so a shift along x is not
+observable), the plate is it revolved about z (u = the distance from the hole's axis; a turn about
+z is not observable). Besides the hand-eye transform the calibration estimates the artefact's pose
+(3 numbers for the sphere, 5 for the others: ``free_axes``).
+
+Spec strings (CLI and scan metadata): ``sphere:d=50`` (diameter in mm), ``step:h=20`` (step
+height), ``plate:d=30,t=10`` (hole diameter, plate thickness).
 
 Example::
 
@@ -44,6 +54,10 @@ class Sphere:
         return 0.5 * self.diameter_mm
 
     @property
+    def scale_mm(self) -> float:
+        return self.radius_mm
+
+    @property
     def spec(self) -> str:
         """The spec string that parse_artefact reads back."""
         return f"sphere:d={self.diameter_mm:g}"
@@ -69,13 +83,192 @@ class Sphere:
         n = hit / self.radius_mm
         return t, n
 
+    def intersect_local(self, o, d):
+        """First hits of rays in the artefact frame (the sphere's centre at the origin)."""
+        return self.intersect(o, d, np.zeros(3))
 
-ARTEFACTS = ("sphere",)
+    # the shared artefact interface (bimadapt.sense.handeye): the sphere's frame is its centre
+    free_axes = (True, True, True, False, False, False)
+    """Which of the artefact pose's (tx, ty, tz, wx, wy, wz) the calibration estimates."""
+
+    size_name = "diameter"
+
+    @property
+    def size_mm(self) -> float:
+        """The dimension checked against the nominal one (the diameter)."""
+        return self.diameter_mm
+
+    def local_distance(self, q, size=None):
+        """(signed distance (n,) mm, gradient (n, 3)) of points q (n, 3) in the artefact frame."""
+        r = 0.5 * (self.diameter_mm if size is None else size)
+        d = np.linalg.norm(q, axis=1)
+        return d - r, q / np.where(d > 0, d, 1.0)[:, None]
 
 
-def parse_artefact(text: str) -> Sphere:
-    """The artefact of a spec string ``sphere:d=50``; ArtefactSpecError naming the spec otherwise."""
-    if isinstance(text, Sphere):
+_FAR = 1e6
+
+
+def _section_distance(u, z, poly):
+    """Signed distance (n,) and its gradient (n, 2) in (u, z) of points from the polyline ``poly``
+    (m, 2), the material on its right-hand side (positive outside the material)."""
+    best = np.full(len(u), np.inf)
+    sd = np.zeros(len(u))
+    g = np.zeros((len(u), 2))
+    P = np.column_stack([u, z])
+    for a, b in zip(poly[:-1], poly[1:]):
+        ab = b - a
+        L2 = float(ab @ ab)
+        s = np.clip(((P - a) @ ab) / L2, 0.0, 1.0)
+        c = a + s[:, None] * ab
+        dv = P - c
+        dist = np.linalg.norm(dv, axis=1)
+        left = np.array([-ab[1], ab[0]]) / math.sqrt(L2)  # outward normal
+        side = np.where(dv @ left >= 0, 1.0, -1.0)
+        gi = np.where((dist > 1e-9)[:, None] & ((s <= 0) | (s >= 1))[:, None],
+                      dv / np.where(dist > 1e-9, dist, 1.0)[:, None] * side[:, None], left)
+        nearer = dist < best
+        best = np.where(nearer, dist, best)
+        sd = np.where(nearer, side * dist, sd)
+        g = np.where(nearer[:, None], gi, g)
+    return sd, g
+
+
+@dataclass(frozen=True)
+class StepBlock:
+    """A step block. height_mm : the step between its two parallel faces, mm.
+
+    Artefact frame: z up; the lower face z = 0 for y < 0, the upper face z = h for y > 0, the
+    riser y = 0 facing -y; the step's edge along x.
+    """
+
+    height_mm: float
+    free_axes = (False, True, True, True, True, True)
+    size_name = "step height"
+
+    def __post_init__(self):
+        if not (math.isfinite(self.height_mm) and self.height_mm > 0):
+            raise ValueError(f"height_mm: expected a positive finite step height, got {self.height_mm}")
+
+    @property
+    def size_mm(self) -> float:
+        return self.height_mm
+
+    @property
+    def scale_mm(self) -> float:
+        """The feature's size that the pose plan spreads its views over."""
+        return self.height_mm
+
+    @property
+    def spec(self) -> str:
+        return f"step:h={self.height_mm:g}"
+
+    def local_distance(self, q, size=None):
+        h = self.height_mm if size is None else size
+        poly = np.array([[-_FAR, 0.0], [0.0, 0.0], [0.0, h], [_FAR, h]])
+        sd, g = _section_distance(q[:, 1], q[:, 2], poly)
+        return sd, np.column_stack([np.zeros(len(q)), g[:, 0], g[:, 1]])
+
+    def intersect_local(self, o, d):
+        """First hits (t (n,), nan for a miss; outward normals (n, 3)) of rays in the artefact frame."""
+        h = self.height_mm
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0 = -o[:, 2] / d[:, 2]
+            t1 = (h - o[:, 2]) / d[:, 2]
+            tr = -o[:, 1] / d[:, 1]
+        y0, y1 = o[:, 1] + t0 * d[:, 1], o[:, 1] + t1 * d[:, 1]
+        zr = o[:, 2] + tr * d[:, 2]
+        cand = np.column_stack([np.where(y0 < 0, t0, np.nan), np.where(y1 > 0, t1, np.nan),
+                                np.where((zr > 0) & (zr < h) & (d[:, 1] > 0), tr, np.nan)])
+        cand = np.where(cand > 1e-9, cand, np.nan)
+        normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+        return _first(cand, normals)
+
+
+@dataclass(frozen=True)
+class PlateWithHole:
+    """A plate with a bored through hole. hole_diameter_mm, thickness_mm : mm.
+
+    Artefact frame: z up, the top face z = 0, the hole's axis along z through the origin.
+    """
+
+    hole_diameter_mm: float
+    thickness_mm: float
+    free_axes = (True, True, True, True, True, False)
+    size_name = "hole diameter"
+
+    def __post_init__(self):
+        for k in ("hole_diameter_mm", "thickness_mm"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{k}: expected a positive finite size, got {v}")
+
+    @property
+    def size_mm(self) -> float:
+        return self.hole_diameter_mm
+
+    @property
+    def scale_mm(self) -> float:
+        return 0.5 * self.hole_diameter_mm
+
+    @property
+    def spec(self) -> str:
+        return f"plate:d={self.hole_diameter_mm:g},t={self.thickness_mm:g}"
+
+    def local_distance(self, q, size=None):
+        R = 0.5 * (self.hole_diameter_mm if size is None else size)
+        poly = np.array([[R, -self.thickness_mm], [R, 0.0], [_FAR, 0.0]])
+        rho = np.hypot(q[:, 0], q[:, 1])
+        sd, g = _section_distance(rho, q[:, 2], poly)
+        c = np.where(rho > 0, q[:, 0] / np.where(rho > 0, rho, 1.0), 1.0)
+        s = np.where(rho > 0, q[:, 1] / np.where(rho > 0, rho, 1.0), 0.0)
+        return sd, np.column_stack([g[:, 0] * c, g[:, 0] * s, g[:, 1]])
+
+    def intersect_local(self, o, d):
+        R, T = 0.5 * self.hole_diameter_mm, self.thickness_mm
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0 = -o[:, 2] / d[:, 2]
+            a = d[:, 0] ** 2 + d[:, 1] ** 2
+            b = o[:, 0] * d[:, 0] + o[:, 1] * d[:, 1]
+            c = o[:, 0] ** 2 + o[:, 1] ** 2 - R * R
+            tw = (-b + np.sqrt(b * b - a * c)) / a  # leaving the bore: the wall seen from inside
+        h0 = o[:, :2] + t0[:, None] * d[:, :2]
+        zw = o[:, 2] + tw * d[:, 2]
+        hw = o[:, :2] + tw[:, None] * d[:, :2]
+        # the wall is hit only by a ray that came in through the hole's mouth
+        entered = np.hypot(h0[:, 0], h0[:, 1]) < R
+        cand = np.column_stack([np.where(np.hypot(h0[:, 0], h0[:, 1]) > R, t0, np.nan),
+                                np.where(entered & (zw < 0) & (zw > -T), tw, np.nan)])
+        cand = np.where(cand > 1e-9, cand, np.nan)
+        t, k = _first_index(cand)
+        n = np.zeros((len(o), 3))
+        n[k == 0] = (0.0, 0.0, 1.0)
+        w = k == 1
+        n[w, :2] = -hw[w] / R
+        return t, n
+
+
+def _first_index(cand):
+    """(t (n,), k (n,) the column of the smallest candidate, -1 for none) of candidates (n, m)."""
+    ok = np.isfinite(cand).any(axis=1)
+    k = np.where(ok, np.nanargmin(np.where(ok[:, None], cand, 0.0), axis=1), -1)
+    t = np.where(ok, cand[np.arange(len(cand)), np.maximum(k, 0)], np.nan)
+    return t, k
+
+
+def _first(cand, normals):
+    t, k = _first_index(cand)
+    return t, np.where((k >= 0)[:, None], normals[np.maximum(k, 0)], 0.0)
+
+
+ARTEFACTS = ("sphere", "step", "plate")
+_PARAMS = {"sphere": ("d",), "step": ("h",), "plate": ("d", "t")}
+_USAGE = {"sphere": "sphere:d=DIAMETER_MM", "step": "step:h=HEIGHT_MM", "plate": "plate:d=HOLE_DIAMETER_MM,t=THICKNESS_MM"}
+
+
+def parse_artefact(text: str):
+    """The artefact (Sphere, StepBlock, PlateWithHole) of a spec string ``sphere:d=50``,
+    ``step:h=20``, ``plate:d=30,t=10``; ArtefactSpecError naming the spec otherwise."""
+    if isinstance(text, (Sphere, StepBlock, PlateWithHole)):
         return text
     kind, _, params = str(text).partition(":")
     kind = kind.strip().lower()
@@ -88,10 +281,16 @@ def parse_artefact(text: str) -> Sphere:
             values[key.strip()] = float(val) if eq else float("nan")
         except ValueError:
             raise ArtefactSpecError(f"--artefact {text!r}: '{item}' is not KEY=NUMBER") from None
-    unknown = set(values) - {"d"}
+    unknown = set(values) - set(_PARAMS[kind])
     if unknown:
-        raise ArtefactSpecError(f"--artefact {text!r}: unknown parameter(s) {', '.join(sorted(unknown))} (sphere: d=DIAMETER_MM)")
-    d = values.get("d")
-    if d is None or not (math.isfinite(d) and d > 0):
-        raise ArtefactSpecError(f"--artefact {text!r}: a sphere needs d=DIAMETER_MM > 0")
-    return Sphere(d)
+        raise ArtefactSpecError(f"--artefact {text!r}: unknown parameter(s) {', '.join(sorted(unknown))} "
+                                f"({_USAGE[kind]})")
+    for key in _PARAMS[kind]:
+        v = values.get(key)
+        if v is None or not (math.isfinite(v) and 0 < v <= 1000):
+            raise ArtefactSpecError(f"--artefact {text!r}: {key} must be a number in (0, 1000] mm ({_USAGE[kind]})")
+    if kind == "sphere":
+        return Sphere(values["d"])
+    if kind == "step":
+        return StepBlock(values["h"])
+    return PlateWithHole(values["d"], values["t"])

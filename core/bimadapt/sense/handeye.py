@@ -83,8 +83,11 @@ class HandEyeOptions:
     max_condition : largest condition number of the column-equilibrated Jacobian (default 1e3;
         a good set of 30 poses gives about 10-30, parallel poses 1e6 and more).
     residual_factor : refuse when the residual RMS exceeds this many times the expected RMS.
-    diameter_tolerance_mm : refuse when the fitted diameter differs from the nominal one by more
-        than this plus 4 of its sigmas (default 0.05 mm; a precision sphere is true to microns).
+    diameter_tolerance_mm : refuse when the fitted size (the sphere's diameter, the step's height,
+        the hole's diameter) differs from the nominal one by more than this plus 4 of its sigmas
+        (default 0.05 mm; a precision artefact is true to microns).
+    weighting : "gls" (default) whitens each pose's residuals by their covariance (sensor noise and
+        repeatability), the estimator that attains the Cramer-Rao bound; "ols" plain least squares.
     """
 
     sensor_sigma_mm: float = 0.02
@@ -96,15 +99,17 @@ class HandEyeOptions:
     max_condition: float = 1e3
     residual_factor: float = 1.5
     diameter_tolerance_mm: float = 0.05
+    weighting: str = "gls"
 
 
 @dataclass(frozen=True)
 class HandEyeResult:
     """A calibrated hand-eye transform.
 
-    T_flange_sensor : (4, 4) mm. centre_mm : (3,) the sphere's centre in the robot's base.
-    covariance : (9, 9) of (v mm, w deg, centre mm): v, w the translation and rotation of the
-        hand-eye transform along / about the flange's axes.
+    T_flange_sensor : (4, 4) mm. centre_mm : (3,) the artefact's origin (the sphere's centre) in
+    the robot's base; T_base_artefact : (4, 4) its pose.
+    covariance : (6+k, 6+k) of (v mm, w deg, the artefact pose's k free axes mm / deg): v, w the
+        translation and rotation of the hand-eye transform along / about the flange's axes.
     sigma_mm, sigma_deg : (3,) 1-sigma of v and w. residual_rms_mm : RMS point-to-sphere distance.
     expected_rms_mm : what sensor noise and repeatability explain. condition_number : of the
     column-equilibrated Jacobian. fitted_diameter_mm / _sigma_mm : the diameter set free.
@@ -124,6 +129,7 @@ class HandEyeResult:
     n_poses: int
     n_points: int
     spread_deg: float
+    T_base_artefact: np.ndarray | None = None
 
     @property
     def position_sigma_mm(self) -> float:
@@ -150,15 +156,31 @@ def _exp(w):
     return Rotation.from_rotvec(w).as_matrix()
 
 
-class _Problem:
-    """The stacked residuals of all points; parameters (v 3, w 3, c 3[, radius])."""
+def _small(d):
+    """(4, 4) [Exp(w) | t] of d = (t mm 3, w rad 3)."""
+    T = np.eye(4)
+    T[:3, :3] = _exp(d[3:6])
+    T[:3, 3] = d[:3]
+    return T
 
-    def __init__(self, T_base_flange, pts_s, pose_of, T0, radius):
+
+class _Problem:
+    """The stacked residuals of all points; parameters (v 3, w 3, a k[, size]).
+
+    v, w : the hand-eye correction about the believed mount (R0, t0). a : the artefact pose's free
+    axes (artefact.free_axes) of T_base_artefact = T_ba0 @ [Exp(a_w) | a_t]. size : the artefact's
+    checked dimension (artefact.size_mm) when set free.
+    """
+
+    def __init__(self, T_base_flange, pts_s, pose_of, T0, artefact, T_ba0):
         self.Tbf = T_base_flange
         self.ps = pts_s  # (n, 3) sensor-frame points [x, 0, z]
         self.pose = pose_of  # (n,) pose index
         self.R0, self.t0 = T0[:3, :3], T0[:3, 3]
-        self.radius = radius
+        self.art = artefact
+        self.Tba0 = np.asarray(T_ba0, float)
+        self.free = np.flatnonzero(artefact.free_axes)
+        self.k = len(self.free)
         self.Rbf = T_base_flange[pose_of, :3, :3]
         self.tbf = T_base_flange[pose_of, :3, 3]
 
@@ -168,30 +190,71 @@ class _Problem:
         T[:3, 3] = self.t0 + x[:3]
         return T
 
+    def artefact_pose(self, x):
+        d = np.zeros(6)
+        d[self.free] = x[6:6 + self.k]
+        return self.Tba0 @ _small(d)
+
+    def size(self, x):
+        return x[6 + self.k] if len(x) > 6 + self.k else None
+
     def points(self, x):
         T = self.hand_eye(x)
         pf = self.ps @ T[:3, :3].T + T[:3, 3]
         pb = np.einsum("nij,nj->ni", self.Rbf, pf) + self.tbf
         return pf, pb
 
+    def local(self, x):
+        pf, pb = self.points(x)
+        Ta = self.artefact_pose(x)
+        return pf, (pb - Ta[:3, 3]) @ Ta[:3, :3], Ta
+
     def residuals(self, x):
-        _, pb = self.points(x)
-        r = x[9] if len(x) > 9 else self.radius
-        return np.linalg.norm(pb - x[6:9], axis=1) - r
+        _, q, _ = self.local(x)
+        return self.art.local_distance(q, self.size(x))[0]
 
     def jacobian(self, x):
-        """(n, 9|10) d residual / d parameters (w left-trivialised, exact at w = 0)."""
-        pf, pb = self.points(x)
-        d = pb - x[6:9]
-        n = d / np.linalg.norm(d, axis=1, keepdims=True)
-        nf = np.einsum("ni,nij->nj", n, self.Rbf)  # n expressed in the flange frame
-        J = np.empty((len(pb), len(x)))
+        """(n, 6+k[+1]) d residual / d parameters (w and a left/right-trivialised, exact at 0)."""
+        pf, q, Ta = self.local(x)
+        size = self.size(x)
+        _, g = self.art.local_distance(q, size)
+        n = g @ Ta[:3, :3].T  # the surface normal in the base
+        nf = np.einsum("ni,nij->nj", n, self.Rbf)  # ... and in the flange frame
+        J = np.empty((len(q), len(x)))
         J[:, 0:3] = nf
         J[:, 3:6] = np.cross(pf, nf)  # n^T R [-[pf]x] = (pf x nf)
-        J[:, 6:9] = -n
-        if len(x) > 9:
-            J[:, 9] = -1.0
+        J[:, 6:6 + self.k] = np.hstack([-g, -np.cross(q, g)])[:, self.free]
+        if size is not None:
+            eps = 1e-4 * max(abs(size), 1.0)
+            J[:, -1] = (self.art.local_distance(q, size + eps)[0] - self.art.local_distance(q, size - eps)[0]) / (2 * eps)
         return J, nf, pf
+
+    def rebased(self, x):
+        """The same problem linearised at x (x becomes zeros but the size)."""
+        return _Problem(self.Tbf, self.ps, self.pose, self.hand_eye(x), self.art, self.artefact_pose(x))
+
+
+def _pose_blocks(J, g_t, g_w, pose_of, sensor_sigma, pose_sigma_mm, pose_sigma_rad):
+    """Per pose: (mask, S_i) the covariance of its residuals: sensor noise on every point plus the
+    robot's repeatability moving the whole profile (S_i = s^2 I + G_i D G_i^T, G_i = [g_t g_w])."""
+    D = np.diag([pose_sigma_mm**2] * 3 + [pose_sigma_rad**2] * 3)
+    s2 = max(sensor_sigma, 1e-6) ** 2
+    out = []
+    for i in np.unique(pose_of):
+        sel = pose_of == i
+        G = np.hstack([g_t[sel], g_w[sel]])
+        out.append((sel, s2 * np.eye(int(sel.sum())) + G @ D @ G.T))
+    return out
+
+
+def information_bound(J, g_t, g_w, pose_of, sensor_sigma, pose_sigma_mm, pose_sigma_rad) -> np.ndarray:
+    """The Cramer-Rao bound (J^T S^-1 J)^-1 of the parameters (k, k) for the noise model of
+    _pose_blocks: no unbiased estimator from these profiles does better (Gaussian noise, linearised
+    at the solution); the generalised least squares of calibrate_hand_eye attains it."""
+    F = np.zeros((J.shape[1], J.shape[1]))
+    for sel, S in _pose_blocks(J, g_t, g_w, pose_of, sensor_sigma, pose_sigma_mm, pose_sigma_rad):
+        F += J[sel].T @ np.linalg.solve(S, J[sel])
+    return np.linalg.inv(F)
 
 
 def _sandwich(J, g_t, g_w, pose_of, sensor_sigma, pose_sigma_mm, pose_sigma_rad):
@@ -241,30 +304,51 @@ def _initial_centre(pb):
     return sol[:3]
 
 
-def calibrate_hand_eye(T_base_flange, profiles, T_flange_sensor_init, artefact: Sphere,
-                       options: HandEyeOptions = HandEyeOptions()) -> HandEyeResult:
-    """Estimate T_flange_sensor from profiles of a sphere.
+def _artefact_frame(T):
+    """T_base_artefact (4, 4) from a pose (4, 4) or a centre (3,)."""
+    T = np.asarray(T, float)
+    if T.shape == (3,):
+        P = np.eye(4)
+        P[:3, 3] = T
+        return P
+    return check_pose(T, "T_base_artefact")
 
-    T_base_flange : (P, 4, 4) recorded flange poses, mm. profiles : P arrays (n_i, 2) x, z mm in
-    each pose's scan plane (points on the sphere only; the stand cut away by the range window).
-    T_flange_sensor_init : (4, 4) the believed hand-eye transform (the start of the search).
-    artefact : the Sphere. Returns HandEyeResult; raises CalibrationRefused with the reason.
-    """
+
+def _lsq(fun, jac, x, f_scale, tol=1e-12, nfev=200):
     from scipy.optimize import least_squares
 
+    return least_squares(fun, x, jac=jac, method="trf", loss="soft_l1", f_scale=f_scale, x_scale="jac",
+                         xtol=tol, ftol=tol, gtol=tol, max_nfev=nfev)
+
+
+def calibrate_hand_eye(T_base_flange, profiles, T_flange_sensor_init, artefact,
+                       options: HandEyeOptions = HandEyeOptions(), T_base_artefact=None) -> HandEyeResult:
+    """Estimate T_flange_sensor from profiles of a calibration artefact.
+
+    T_base_flange : (P, 4, 4) recorded flange poses, mm. profiles : P arrays (n_i, 2) x, z mm in
+    each pose's scan plane (points on the artefact only; the stand cut away by the range window).
+    T_flange_sensor_init : (4, 4) the believed hand-eye transform (the start of the search).
+    artefact : a Sphere, StepBlock or PlateWithHole (bimadapt.sense.artefact).
+    T_base_artefact : (4, 4) the artefact's rough pose in the base (needed for a step block or a
+        plate: within a few mm and deg, its z up); a sphere's centre is found from the points.
+    Returns HandEyeResult; raises CalibrationRefused with the reason.
+    """
     Tbf = np.asarray(T_base_flange, dtype=np.float64)
     if Tbf.ndim != 3 or Tbf.shape[1:] != (4, 4):
         raise ValueError(f"T_base_flange: expected (P, 4, 4), got shape {Tbf.shape}")
     if len(profiles) != len(Tbf):
         raise ValueError(f"profiles: {len(profiles)} profiles for {len(Tbf)} poses")
     T0 = check_pose(T_flange_sensor_init, "T_flange_sensor_init")
-    if not isinstance(artefact, Sphere):
-        raise ValueError(f"artefact: expected a Sphere, got {type(artefact).__name__}")
+    if not hasattr(artefact, "local_distance"):
+        raise ValueError(f"artefact: expected a calibration artefact, got {type(artefact).__name__}")
+    sphere = isinstance(artefact, Sphere)
+    if T_base_artefact is None and not sphere:
+        raise ValueError(f"T_base_artefact: the rough pose of the {artefact.spec} is needed")
     o = options
     keep = [i for i, p in enumerate(profiles) if len(p) >= o.min_points]
     if len(keep) < o.min_poses:
         raise CalibrationRefused(Refusal.TOO_FEW_POSES,
-                                 f"too few poses: {len(keep)} pose(s) with >= {o.min_points} points on the sphere "
+                                 f"too few poses: {len(keep)} pose(s) with >= {o.min_points} points on the artefact "
                                  f"(of {len(Tbf)}); need at least {o.min_poses}")
     Tbf = Tbf[keep]
     profs = [np.asarray(profiles[i], float).reshape(-1, 2) for i in keep]
@@ -273,74 +357,103 @@ def calibrate_hand_eye(T_base_flange, profiles, T_flange_sensor_init, artefact: 
     xz = np.concatenate(profs)
     ps = np.column_stack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]])
     pose_of = np.repeat(np.arange(len(profs)), [len(p) for p in profs])
-    prob = _Problem(Tbf, ps, pose_of, T0, artefact.radius_mm)
-
-    # expected residual scale: sensor noise + what a pose error does to the point (at the start)
-    x = np.zeros(9)
-    _, pb0 = prob.points(x)
-    x[6:9] = _initial_centre(pb0)
     sig_w = math.radians(o.pose_sigma_deg)
+    f_scale = 2.0 * math.hypot(o.sensor_sigma_mm, o.pose_sigma_mm + 500.0 * sig_w)
+    spread = _spread_deg(Tbf)
 
-    def expected(x):
+    if sphere:
+        prob = _Problem(Tbf, ps, pose_of, T0, artefact, np.eye(4))
+        Ta = _artefact_frame(_initial_centre(prob.points(np.zeros(6 + prob.k))[1]) if T_base_artefact is None
+                             else _artefact_frame(T_base_artefact)[:3, 3])
+        prob = _Problem(Tbf, ps, pose_of, T0, artefact, Ta)
+    else:
+        prob = _Problem(Tbf, ps, pose_of, T0, artefact, _artefact_frame(T_base_artefact))
+        # the artefact's pose alone first (the believed mount), so the faces are matched right
+        fa = _lsq(lambda a: prob.residuals(np.concatenate([np.zeros(6), a])),
+                  lambda a: prob.jacobian(np.concatenate([np.zeros(6), a]))[0][:, 6:], np.zeros(prob.k), f_scale,
+                  tol=1e-10, nfev=100)
+        prob = prob.rebased(np.concatenate([np.zeros(6), fa.x]))
+    x = np.zeros(6 + prob.k)
+
+    def expected(prob, x):
         J, nf, pf = prob.jacobian(x)
         g_t = nf  # d r / d pose translation (flange frame)
         g_w = np.cross(pf, nf)
         var_pose = (o.pose_sigma_mm**2) * np.einsum("ij,ij->i", g_t, g_t) + sig_w**2 * np.einsum("ij,ij->i", g_w, g_w)
         return J, g_t, g_w, var_pose
 
-    _check_condition(prob.jacobian(x)[0], _spread_deg(Tbf), o.max_condition)
-    f_scale = 2.0 * math.hypot(o.sensor_sigma_mm, o.pose_sigma_mm + 500.0 * sig_w)
-    fit = least_squares(prob.residuals, x, jac=lambda x: prob.jacobian(x)[0], method="trf", loss="soft_l1",
-                        f_scale=f_scale, x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    _check_condition(prob.jacobian(x)[0], spread, o.max_condition)
+    jac = (lambda p: (lambda x: p.jacobian(x)[0]))
+    fit = _lsq(prob.residuals, jac(prob), x, f_scale)
     # re-base at the solution (w = 0 there, the trivialised Jacobian is exact) and polish
-    T_fs = prob.hand_eye(fit.x)
-    prob = _Problem(Tbf, ps, pose_of, T_fs, artefact.radius_mm)
-    x = np.concatenate([np.zeros(6), fit.x[6:9]])
-    fit = least_squares(prob.residuals, x, jac=lambda x: prob.jacobian(x)[0], method="trf", loss="soft_l1",
-                        f_scale=f_scale, x_scale="jac", xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=50)
+    prob = prob.rebased(fit.x)
+    fit = _lsq(prob.residuals, jac(prob), x, f_scale, tol=1e-14, nfev=50)
+    inl = np.ones(len(ps), bool)
+    if o.weighting == "gls":
+        # generalised least squares: whiten each pose's residuals by their covariance (the
+        # repeatability moves a profile as a whole), which attains the Cramer-Rao bound; the points
+        # the robust fit left off (beyond 4 sigma of their expected spread) stay off
+        prob = prob.rebased(fit.x)
+        _, _, _, var_pose = expected(prob, x)
+        inl = np.abs(prob.residuals(x)) <= 4.0 * np.sqrt(o.sensor_sigma_mm**2 + var_pose)
+        sub = _Problem(Tbf, ps[inl], pose_of[inl], prob.hand_eye(x), artefact, prob.artefact_pose(x))
+        J, g_t, g_w, _ = expected(sub, x)
+        Ws = [(sel, np.linalg.inv(np.linalg.cholesky(S)))
+              for sel, S in _pose_blocks(J, g_t, g_w, pose_of[inl], o.sensor_sigma_mm, o.pose_sigma_mm, sig_w)]
+
+        def white(v):
+            return np.concatenate([W @ v[sel] for sel, W in Ws], axis=0)
+
+        for tol, nfev in ((1e-12, 200), (1e-14, 50)):
+            fit = _lsq(lambda x: white(sub.residuals(x)), lambda x: white(sub.jacobian(x)[0]), x, 3.0, tol, nfev)
+            sub = sub.rebased(fit.x)
+        prob = _Problem(Tbf, ps, pose_of, sub.hand_eye(x), artefact, sub.artefact_pose(x))
+        fit.x = x
     x = fit.x
     T_fs = prob.hand_eye(x)
+    T_ba = prob.artefact_pose(x)
     r = prob.residuals(x)
-    J, g_t, g_w, var_pose = expected(x)
-    spread = _spread_deg(Tbf)
+    J, g_t, g_w, var_pose = expected(prob, x)
     _check_condition(J, spread, o.max_condition)
     if fit.status <= 0:
         raise CalibrationRefused(Refusal.NOT_CONVERGED, f"the fit did not converge: {fit.message}")
     rms = float(np.sqrt(np.mean(r**2)))
     exp_rms = float(np.sqrt(np.mean(o.sensor_sigma_mm**2 + var_pose)))
 
-    # covariance: sandwich with sensor noise on every point and repeatability per pose
-    cov = _sandwich(J, g_t, g_w, pose_of, o.sensor_sigma_mm, o.pose_sigma_mm, sig_w)
-    scale = np.array([1, 1, 1, *(3 * [math.degrees(1.0)]), 1, 1, 1])
+    # covariance: the bound for GLS, the sandwich for plain least squares
+    if o.weighting == "gls":
+        cov = information_bound(J[inl], g_t[inl], g_w[inl], pose_of[inl], o.sensor_sigma_mm, o.pose_sigma_mm, sig_w)
+    else:
+        cov = _sandwich(J, g_t, g_w, pose_of, o.sensor_sigma_mm, o.pose_sigma_mm, sig_w)
+    scale = np.array([1, 1, 1, *(3 * [math.degrees(1.0)]), *[1 if a < 3 else math.degrees(1.0) for a in prob.free]])
     cov = cov * np.outer(scale, scale)
     sig = np.sqrt(np.diag(cov))
 
-    # the diameter set free (a check of the artefact's size)
-    prob_r = _Problem(Tbf, ps, pose_of, T_fs, artefact.radius_mm)
-    xr = np.concatenate([np.zeros(6), x[6:9], [artefact.radius_mm]])
-    fr = least_squares(prob_r.residuals, xr, jac=lambda x: prob_r.jacobian(x)[0], method="trf", loss="soft_l1",
-                       f_scale=f_scale, x_scale="jac", max_nfev=50)
+    # the size set free (a check of the artefact: the sphere's diameter, the step, the hole)
+    prob_r = prob.rebased(x)
+    xr = np.concatenate([np.zeros(6 + prob.k), [artefact.size_mm]])
+    fr = _lsq(prob_r.residuals, jac(prob_r), xr, f_scale, tol=1e-8, nfev=50)
     Jr, nfr, pfr = prob_r.jacobian(fr.x)
     try:
         cov_r = _sandwich(Jr, nfr, np.cross(pfr, nfr), pose_of, o.sensor_sigma_mm, o.pose_sigma_mm, sig_w)
-        d_sigma = 2.0 * math.sqrt(cov_r[9, 9])
+        d_sigma = math.sqrt(cov_r[-1, -1])
     except np.linalg.LinAlgError:
         d_sigma = float("inf")
-    d_fit = 2.0 * float(fr.x[9])
+    d_fit = float(fr.x[-1])
     if rms > o.residual_factor * exp_rms:
         raise CalibrationRefused(Refusal.RESIDUALS,
                                  f"residuals RMS {rms:.4f} mm exceed {o.residual_factor:g} x the {exp_rms:.4f} mm that "
-                                 f"sensor noise and repeatability explain (fitted diameter {d_fit:.3f} mm, "
-                                 f"nominal {artefact.diameter_mm:g} mm): a wrong artefact size, a moved artefact "
-                                 "or points off the sphere")
-    if abs(d_fit - artefact.diameter_mm) > o.diameter_tolerance_mm + 4.0 * d_sigma:
+                                 f"sensor noise and repeatability explain (fitted {artefact.size_name} {d_fit:.3f} mm, "
+                                 f"nominal {artefact.size_mm:g} mm): a wrong artefact size, a moved artefact "
+                                 "or points off the artefact")
+    if abs(d_fit - artefact.size_mm) > o.diameter_tolerance_mm + 4.0 * d_sigma:
         raise CalibrationRefused(Refusal.WRONG_SIZE,
-                                 f"wrong artefact size: fitted diameter {d_fit:.3f} +- {d_sigma:.3f} mm, nominal "
-                                 f"{artefact.diameter_mm:g} mm (tolerance {o.diameter_tolerance_mm:g} mm)")
+                                 f"wrong artefact size: fitted {artefact.size_name} {d_fit:.3f} +- {d_sigma:.3f} mm, nominal "
+                                 f"{artefact.size_mm:g} mm ({artefact.spec}; tolerance {o.diameter_tolerance_mm:g} mm)")
     return HandEyeResult(
-        T_flange_sensor=T_fs, centre_mm=x[6:9].copy(), covariance=cov, sigma_mm=sig[0:3], sigma_deg=sig[3:6],
+        T_flange_sensor=T_fs, centre_mm=T_ba[:3, 3].copy(), covariance=cov, sigma_mm=sig[0:3], sigma_deg=sig[3:6],
         residual_rms_mm=rms, expected_rms_mm=exp_rms, condition_number=_condition(J), fitted_diameter_mm=d_fit,
-        fitted_diameter_sigma_mm=d_sigma, n_poses=len(profs), n_points=len(r), spread_deg=spread,
+        fitted_diameter_sigma_mm=d_sigma, n_poses=len(profs), n_points=len(r), spread_deg=spread, T_base_artefact=T_ba,
     )
 
 
@@ -350,9 +463,10 @@ def hand_eye_error(T_est, T_true) -> tuple[float, float]:
     return float(np.linalg.norm(np.asarray(T_est)[:3, 3] - np.asarray(T_true)[:3, 3])), geodesic_deg(np.eye(3), D[:3, :3])
 
 
-def condition_number(T_base_flange, profiles, T_flange_sensor, artefact: Sphere, centre) -> float:
+def condition_number(T_base_flange, profiles, T_flange_sensor, artefact, centre) -> float:
     """Condition number of the column-equilibrated Jacobian of a pose set at a known solution
-    (for planning: noise-free profiles from bimadapt.sense.handeye_sim.sphere_profiles)."""
+    (for planning: noise-free profiles from bimadapt.sense.handeye_sim.artefact_profiles).
+    centre : the sphere's centre (3,) or the artefact's pose T_base_artefact (4, 4)."""
     Tbf = np.asarray(T_base_flange, float)
     keep = [i for i, p in enumerate(profiles) if len(p)]
     if not keep:
@@ -360,17 +474,43 @@ def condition_number(T_base_flange, profiles, T_flange_sensor, artefact: Sphere,
     xz = np.concatenate([np.asarray(profiles[i], float).reshape(-1, 2) for i in keep])
     ps = np.column_stack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]])
     pose_of = np.repeat(np.arange(len(keep)), [len(profiles[i]) for i in keep])
-    prob = _Problem(Tbf[keep], ps, pose_of, check_pose(T_flange_sensor, "T_flange_sensor"), artefact.radius_mm)
-    return _condition(prob.jacobian(np.concatenate([np.zeros(6), np.asarray(centre, float)]))[0])
+    prob = _Problem(Tbf[keep], ps, pose_of, check_pose(T_flange_sensor, "T_flange_sensor"), artefact,
+                    _artefact_frame(centre))
+    return _condition(prob.jacobian(np.zeros(6 + prob.k))[0])
+
+
+def plan_bound(T_base_flange, profiles, T_flange_sensor, artefact, T_base_artefact,
+               options: HandEyeOptions = HandEyeOptions()) -> np.ndarray:
+    """The Cramer-Rao bound (6+k, 6+k; mm and deg) of a pose set at a known solution: noise-free
+    profiles (bimadapt.sense.handeye_sim.artefact_profiles, thinned as the calibration thins them)
+    and the noise of ``options`` (sensor noise on every point, repeatability on every pose)."""
+    o = options
+    Tbf = np.asarray(T_base_flange, float)
+    profs = [np.asarray(p, float).reshape(-1, 2) for p in profiles]
+    keep = [i for i, p in enumerate(profs) if len(p) >= o.min_points]
+    profs = [profs[i][np.unique(np.linspace(0, len(profs[i]) - 1, o.max_points).round().astype(int))]
+             if len(profs[i]) > o.max_points else profs[i] for i in keep]
+    xz = np.concatenate(profs)
+    ps = np.column_stack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]])
+    pose_of = np.repeat(np.arange(len(profs)), [len(p) for p in profs])
+    prob = _Problem(Tbf[keep], ps, pose_of, check_pose(T_flange_sensor, "T_flange_sensor"), artefact,
+                    _artefact_frame(T_base_artefact))
+    J, nf, pf = prob.jacobian(np.zeros(6 + prob.k))
+    cov = information_bound(J, nf, np.cross(pf, nf), pose_of, o.sensor_sigma_mm, o.pose_sigma_mm,
+                            math.radians(o.pose_sigma_deg))
+    scale = np.array([1, 1, 1, *(3 * [math.degrees(1.0)]), *[1 if a < 3 else math.degrees(1.0) for a in prob.free]])
+    return cov * np.outer(scale, scale)
 
 
 def calibrate_cell(cell_path, scan_paths, out_path, artefact=None, options: HandEyeOptions | None = None,
-                   date: str | None = None):
+                   date: str | None = None, at=None):
     """`bimadapt cell calibrate-sensor`: calibrate the sensor's mount of the cell file ``cell_path``
     from calibration scans and write a NEW cell file ``out_path`` with the mount, its 1-sigma and
     the record of the calibration ([sensor.calibration]). Returns (Cell, HandEyeResult).
 
-    artefact : a spec ("sphere:d=50") or Sphere; default: the one named in the scans' metadata.
+    artefact : a spec ("sphere:d=50", "step:h=20", "plate:d=30,t=10"); default: the one named in
+        the scans' metadata. at : a step block's or a plate's rough pose (x, y, z mm [, a deg] or
+        (4, 4); bimadapt.sense.handeye_sim.artefact_pose); default: meta.calibration.T_base_artefact.
     The scans' poses are T_base_sensor through the believed hand-eye in meta.calibration
     (docs/scan-format.md), else through the cell's mount. Refuses ``out_path`` equal to the input
     (OutputError, exit 2) and a bad calibration set (CalibrationRefused, exit 1).
@@ -382,7 +522,7 @@ def calibrate_cell(cell_path, scan_paths, out_path, artefact=None, options: Hand
     from ..errors import OutputError, ScanFileError
     from ..model.cell import Frame, SensorCalibration, load_cell, write_cell
     from .artefact import parse_artefact
-    from .handeye_sim import CALIBRATION_KEY, flange_poses
+    from .handeye_sim import CALIBRATION_KEY, artefact_pose, flange_poses
     from .scanfile import read_scan
 
     if Path(out_path).resolve() == Path(cell_path).resolve():
@@ -390,12 +530,17 @@ def calibrate_cell(cell_path, scan_paths, out_path, artefact=None, options: Hand
     cell = load_cell(cell_path)
     if not scan_paths:
         raise ScanFileError("calibrate-sensor: no calibration scan given")
-    Tbf, profiles, named = [], [], set()
+    Tbf, profiles, named, rough = [], [], set(), None
     for path in scan_paths:
         scan = read_scan(path)
         rec = scan.meta.get(CALIBRATION_KEY) or {}
         if rec.get("artefact"):
             named.add(rec["artefact"])
+        if rough is None and rec.get("T_base_artefact") is not None:
+            try:
+                rough = check_pose(np.asarray(rec["T_base_artefact"], float), "T_base_artefact")
+            except (ValueError, TypeError) as e:
+                raise ScanFileError(f"{path}: meta.calibration.T_base_artefact: {e}") from None
         T, _ = flange_poses(scan, cell.sensor.T_flange_sensor)
         Tbf.append(T)
         profiles += [scan.profile(i) for i in range(scan.n_profiles)]
@@ -406,12 +551,19 @@ def calibrate_cell(cell_path, scan_paths, out_path, artefact=None, options: Hand
                                 + "; name it with --artefact")
         artefact = next(iter(named))
     sphere = parse_artefact(artefact)
+    if at is not None:
+        rough = artefact_pose(at)
+    if rough is None and not isinstance(sphere, Sphere):
+        raise ScanFileError(f"{scan_paths[0]}: the rough pose of the {sphere.spec} is needed: give --at X,Y,Z[,A] "
+                            "(or meta.calibration.T_base_artefact)")
     if options is None:
         options = HandEyeOptions(sensor_sigma_mm=cell.sensor.spec.sigma_range_mm)
-    res = calibrate_hand_eye(np.concatenate(Tbf), profiles, cell.sensor.T_flange_sensor, sphere, options)
+    res = calibrate_hand_eye(np.concatenate(Tbf), profiles, cell.sensor.T_flange_sensor, sphere, options,
+                             T_base_artefact=None if isinstance(sphere, Sphere) else rough)
     date = date or datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
     record = SensorCalibration(
-        method="sphere least squares (bimadapt.sense.handeye, soft-L1)", artefact=sphere.spec, date=date,
+        method=f"{sphere.spec.partition(':')[0]} least squares (bimadapt.sense.handeye, {options.weighting}, soft-L1)",
+        artefact=sphere.spec, date=date,
         poses=res.n_poses, points=res.n_points, residual_rms_mm=round(res.residual_rms_mm, 6),
         condition_number=round(res.condition_number, 3), sigma_mm=tuple(round(float(v), 6) for v in res.sigma_mm),
         sigma_deg=tuple(round(float(v), 6) for v in res.sigma_deg), fitted_diameter_mm=round(res.fitted_diameter_mm, 4))

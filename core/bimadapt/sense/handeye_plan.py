@@ -77,10 +77,12 @@ class CalibrationPlan:
 
 def plan_poses(centre, sphere: Sphere, spec: ProfilerSpec, T_flange_sensor, n: int = 30,
                max_tilt_deg: float = 60.0) -> CalibrationPlan:
-    """``n`` flange poses that view the sphere at ``centre`` (3,) mm in varied orientations."""
+    """``n`` flange poses that view the artefact (a Sphere, StepBlock or PlateWithHole) at ``centre``
+    (3,) mm (or its pose (4, 4): its origin) in varied orientations, tilted from the vertical."""
     if n < 1:
         raise ValueError(f"n: need at least one pose, got {n}")
-    c = np.asarray(centre, float).reshape(3)
+    c = np.asarray(centre, float)
+    c = (c[:3, 3] if c.shape == (4, 4) else c).reshape(3)
     s0 = spec.default_standoff_mm
     golden = math.pi * (3.0 - math.sqrt(5.0))
     Ts = []
@@ -97,7 +99,7 @@ def plan_poses(centre, sphere: Sphere, spec: ProfilerSpec, T_flange_sensor, n: i
         x = math.cos(roll) * x0 + math.sin(roll) * y0
         y = np.cross(d, x)
         depth = s0 * (1.0 + DEPTH * math.sin(2.0 * math.pi * f * 3.0))
-        chord = CHORD * sphere.radius_mm * math.sin(2.0 * math.pi * f * 5.0 + 0.3)
+        chord = CHORD * sphere.scale_mm * math.sin(2.0 * math.pi * f * 5.0 + 0.3)
         along = ALONG * spec.width_at(depth) * math.sin(2.0 * math.pi * f * 2.0 + 1.0)
         origin = c - depth * d - chord * y - along * x
         Ts.append(frame_from_axes(x, y, d, origin))
@@ -146,6 +148,8 @@ def krl_program(T_base_flange, name: str = "HANDEYE_CAL", base=None, tool_commen
 def write_calibration_plan(cell_path, artefact, at, out_dir, n: int = 30, name: str = "HANDEYE_CAL") -> dict:
     """`bimadapt cell plan-calibration`: DIR/calibration_poses.csv and the KRL pair DIR/NAME.src/.dat.
 
+    at : the artefact's place (bimadapt.sense.handeye_sim.artefact_pose: x, y, z mm [, a deg]).
+
     The poses are checked for reach (the sensor robot's published reach) and observability (the
     condition number of the calibration on noise-free simulated profiles; bimadapt.sense.handeye).
     Returns {"poses", "reachable", "condition_number", "files"}; an unreachable or unobservable plan
@@ -158,14 +162,15 @@ def write_calibration_plan(cell_path, artefact, at, out_dir, n: int = 30, name: 
     from ..atomic import write_bytes, write_text
     from ..model.cell import load_cell
     from .artefact import parse_artefact
-    from .handeye import CalibrationRefused, HandEyeOptions, Refusal, condition_number
-    from .handeye_sim import sphere_profiles
+    from .handeye import CalibrationRefused, HandEyeOptions, Refusal, condition_number, plan_bound
+    from .handeye_sim import artefact_pose, artefact_profiles
 
     cell = load_cell(cell_path)
     sphere = parse_artefact(artefact)
     spec = cell.sensor.spec
     T_fs = cell.sensor.T_flange_sensor
-    plan = plan_poses(at, sphere, spec, T_fs, n)
+    T_art = artefact_pose(at)
+    plan = plan_poses(T_art, sphere, spec, T_fs, n)
     robot = cell.sensor_robot
     try:
         reach = published_reach_mm(robot.model)
@@ -180,9 +185,9 @@ def write_calibration_plan(cell_path, artefact, at, out_dir, n: int = 30, name: 
                                  f"--at {tuple(float(v) for v in plan.centre_mm)}: pose(s) {bad} outside the reach of "
                                  f"{robot.model} ({reach:g} mm, at least {MIN_RADIUS_MM:g} mm from axis 1); "
                                  "place the sphere nearer the robot")
-    profiles = sphere_profiles(sphere, plan.centre_mm, plan.T_base_sensor, spec)
+    profiles = artefact_profiles(sphere, T_art, plan.T_base_sensor, spec)
     seen = sum(len(p) >= HandEyeOptions().min_points for p in profiles)
-    cond = condition_number(plan.T_base_flange, profiles, T_fs, sphere, plan.centre_mm)
+    cond = condition_number(plan.T_base_flange, profiles, T_fs, sphere, T_art)
     limit = HandEyeOptions().max_condition
     if seen < HandEyeOptions().min_poses or not cond <= limit:
         raise CalibrationRefused(Refusal.ILL_CONDITIONED,
@@ -203,4 +208,8 @@ def write_calibration_plan(cell_path, artefact, at, out_dir, n: int = 30, name: 
                                         f"mm; condition number {cond:.3g}")
     for suffix, text in ((".src", src), (".dat", dat)):
         files.append(write_bytes(out / f"{name}{suffix}", text.replace("\n", "\r\n").encode("ascii")))
-    return {"poses": len(rows), "seen": seen, "reach_mm": reach, "condition_number": cond, "files": files}
+    # what the plan allows with the profiler's noise and the default repeatability (Cramer-Rao)
+    C = plan_bound(plan.T_base_flange, profiles, T_fs, sphere, T_art, HandEyeOptions(sensor_sigma_mm=spec.sigma_range_mm))
+    sig = np.sqrt(np.diag(C))
+    return {"poses": len(rows), "seen": seen, "reach_mm": reach, "condition_number": cond, "files": files,
+            "sigma_mm": sig[:3], "sigma_deg": sig[3:6]}

@@ -58,26 +58,37 @@ def _small(rot_rad, trans_mm):
 @dataclass(frozen=True, eq=False)
 class SimulatedCalibration:
     """scan : the Scan (poses T_base_sensor as believed). T_base_flange : (P, 4, 4) recorded (commanded)
-    flange poses. T_flange_sensor_true / _believed : (4, 4). centre_mm : (3,) the sphere's true
-    centre. seed : int."""
+    flange poses. T_flange_sensor_true / _believed : (4, 4). centre_mm : (3,) the artefact's true
+    origin (the sphere's centre); T_base_artefact : (4, 4) its true pose. seed : int."""
 
     scan: Scan
     T_base_flange: np.ndarray
     T_flange_sensor_true: np.ndarray
     T_flange_sensor_believed: np.ndarray
     centre_mm: np.ndarray
-    artefact: Sphere
+    artefact: object
     seed: int
+    T_base_artefact: np.ndarray | None = None
 
     def truth_dict(self) -> dict:
-        return {"T_flange_sensor_true": self.T_flange_sensor_true.tolist(),
-                "T_flange_sensor_believed": self.T_flange_sensor_believed.tolist(),
-                "centre_mm": self.centre_mm.tolist(), "artefact": self.artefact.spec, "seed": int(self.seed)}
+        d = {"T_flange_sensor_true": self.T_flange_sensor_true.tolist(),
+             "T_flange_sensor_believed": self.T_flange_sensor_believed.tolist(),
+             "centre_mm": self.centre_mm.tolist(), "artefact": self.artefact.spec, "seed": int(self.seed)}
+        if self.T_base_artefact is not None:
+            d["T_base_artefact"] = np.asarray(self.T_base_artefact).tolist()
+        return d
 
 
-def sphere_profiles(sphere: Sphere, centre, T_base_sensor, spec: ProfilerSpec, rng=None, noise_scale: float = 1.0):
-    """Profiles of a sphere seen from true sensor poses (P, 4, 4): a list of P arrays (n_i, 2) x, z mm."""
+def artefact_profiles(artefact, T_base_artefact, T_base_sensor, spec: ProfilerSpec, rng=None,
+                      noise_scale: float = 1.0):
+    """Profiles of an artefact (bimadapt.sense.artefact) at T_base_artefact (4, 4) seen from true
+    sensor poses (P, 4, 4): a list of P arrays (n_i, 2) x, z mm. A point counts when it is in the
+    field of view, within the incidence limit and seen by the camera (facing it, and for an
+    artefact that is not convex, nothing of it in the way)."""
     T_base_sensor = np.asarray(T_base_sensor, float)
+    Ta = np.asarray(T_base_artefact, float)
+    Ra, ta = Ta[:3, :3], Ta[:3, 3]
+    convex = isinstance(artefact, Sphere)
     h = math.radians(spec.half_angle_deg)
     step = spec.x_spacing_at(spec.default_standoff_mm) / spec.default_standoff_mm
     th = np.arange(-h, h + 1e-12, step)
@@ -87,7 +98,8 @@ def sphere_profiles(sphere: Sphere, centre, T_base_sensor, spec: ProfilerSpec, r
     for T in T_base_sensor:
         o = np.broadcast_to(T[:3, 3], (len(th), 3))
         d = dirs_s @ T[:3, :3].T
-        t, n = sphere.intersect(o, d, centre)
+        t, n = artefact.intersect_local((o - ta) @ Ra, d @ Ra)
+        n = n @ Ra.T
         ok = np.isfinite(t)
         x, z = np.where(ok, t, 0) * np.sin(th), np.where(ok, t, 0) * np.cos(th)
         ok &= spec.in_view(x, z)
@@ -96,8 +108,14 @@ def sphere_profiles(sphere: Sphere, centre, T_base_sensor, spec: ProfilerSpec, r
             if spec.kind == "triangulation" and spec.baseline_mm > 0:
                 axis = 0 if spec.baseline_axis == "x" else 1
                 cam = T[:3, 3] + spec.baseline_mm * T[:3, axis]
-                p = o + t[:, None] * d
+                p = o + np.where(ok, t, 0)[:, None] * d
                 ok &= np.einsum("ij,ij->i", cam - p, n) > 0
+                if not convex and ok.any():
+                    v = cam - p[ok]
+                    dist = np.linalg.norm(v, axis=1)
+                    tc, _ = artefact.intersect_local((p[ok] + 1e-6 * n[ok] - ta) @ Ra, (v / dist[:, None]) @ Ra)
+                    seen = ~(np.isfinite(tc) & (tc < dist))
+                    ok[np.flatnonzero(ok)[~seen]] = False
         r = t[ok]
         if rng is not None:
             r = r + rng.normal(scale=spec.sigma_range_mm * noise_scale, size=len(r))
@@ -105,10 +123,39 @@ def sphere_profiles(sphere: Sphere, centre, T_base_sensor, spec: ProfilerSpec, r
     return out
 
 
-def simulate_calibration(cell, sphere: Sphere, at, n_poses: int = 30, seed: int = 0,
+def sphere_profiles(sphere: Sphere, centre, T_base_sensor, spec: ProfilerSpec, rng=None, noise_scale: float = 1.0):
+    """Profiles of a sphere seen from true sensor poses (P, 4, 4): a list of P arrays (n_i, 2) x, z mm."""
+    Ta = np.eye(4)
+    Ta[:3, 3] = np.asarray(centre, float).reshape(3)
+    return artefact_profiles(sphere, Ta, T_base_sensor, spec, rng, noise_scale)
+
+
+def artefact_pose(at) -> np.ndarray:
+    """T_base_artefact (4, 4) of ``at``: a position (3,) mm (the artefact level, its axes the
+    base's), a position and a turn about the vertical (4,) mm, deg, or a pose (4, 4)."""
+    a = np.asarray(at, float)
+    if a.shape == (4, 4):
+        return a
+    T = np.eye(4)
+    if a.shape == (4,):
+        T[:3, :3] = _rotvec([0.0, 0.0, math.radians(a[3])])
+        a = a[:3]
+    T[:3, 3] = a.reshape(3)
+    return T
+
+
+PLACEMENT_ERROR = (2.0, 1.0)
+"""How far (mm, deg; 1-sigma per axis) a step block's or a plate's true pose is from the nominal
+one the crew gives (drawn after the hand-eye error; a sphere's centre is found from its points)."""
+
+
+def simulate_calibration(cell, sphere, at, n_poses: int = 30, seed: int = 0,
                          hand_eye_error=(1.0, 0.5), pose_sigma_mm: float = 0.03, pose_sigma_deg: float = 0.01,
                          noise_scale: float = 1.0, T_base_flange=None) -> SimulatedCalibration:
-    """Simulate a calibration scan of ``sphere`` centred at ``at`` (3,) mm in the sensor robot's base.
+    """Simulate a calibration scan of the artefact ``sphere`` (a Sphere, StepBlock or PlateWithHole)
+    at ``at`` in the sensor robot's base: the centre (3,) mm, or for the others their nominal pose
+    (artefact_pose: (3,), (4,) with a turn about the vertical in deg, or (4, 4)); the true pose of a
+    step block or a plate differs from it by PLACEMENT_ERROR.
 
     cell : bimadapt.model.cell.Cell (its sensor's believed mount and profiler).
     hand_eye_error : (mm, deg) magnitudes of the true hand-eye error E, or None to draw them
@@ -118,7 +165,8 @@ def simulate_calibration(cell, sphere: Sphere, at, n_poses: int = 30, seed: int 
     """
     spec = cell.sensor.spec
     T_b = cell.sensor.T_flange_sensor
-    centre = np.asarray(at, float).reshape(3)
+    T_nominal = artefact_pose(at)
+    centre = T_nominal[:3, 3].copy()
     rng = np.random.default_rng(seed)
     axis_t = rng.normal(size=3)
     axis_t /= np.linalg.norm(axis_t)
@@ -130,19 +178,24 @@ def simulate_calibration(cell, sphere: Sphere, at, n_poses: int = 30, seed: int 
         mm, deg = float(hand_eye_error[0]), float(hand_eye_error[1])
     E = _small(axis_r * math.radians(deg), axis_t * mm)
     T_true = T_b @ E
+    T_art = T_nominal.copy()
+    if not isinstance(sphere, Sphere):
+        e = rng.normal(size=6) * np.repeat([PLACEMENT_ERROR[0], math.radians(PLACEMENT_ERROR[1])], 3)
+        T_art = T_nominal @ _small(e[3:], e[:3])
     if T_base_flange is None:
-        T_base_flange = plan_poses(centre, sphere, spec, T_b, n_poses).T_base_flange
+        T_base_flange = plan_poses(T_nominal, sphere, spec, T_b, n_poses).T_base_flange
     Tbf = np.asarray(T_base_flange, float)
     P = len(Tbf)
     jt = rng.normal(scale=pose_sigma_mm, size=(P, 3))
     jr = rng.normal(scale=math.radians(pose_sigma_deg), size=(P, 3))
     Tbf_true = np.stack([Tbf[i] @ _small(jr[i], jt[i]) for i in range(P)])
-    profiles = sphere_profiles(sphere, centre, Tbf_true @ T_true, spec, rng, noise_scale)
-    meta = default_meta(sensor_meta(spec), **{CALIBRATION_KEY: {
-        "kind": "hand-eye", "artefact": sphere.spec, "robot": cell.sensor.robot,
-        "T_flange_sensor": T_b.tolist()}}, simulation={"seed": int(seed)})
+    profiles = artefact_profiles(sphere, T_art, Tbf_true @ T_true, spec, rng, noise_scale)
+    rec = {"kind": "hand-eye", "artefact": sphere.spec, "robot": cell.sensor.robot, "T_flange_sensor": T_b.tolist()}
+    if not isinstance(sphere, Sphere):
+        rec["T_base_artefact"] = T_nominal.tolist()  # the rough pose the crew gives
+    meta = default_meta(sensor_meta(spec), **{CALIBRATION_KEY: rec}, simulation={"seed": int(seed)})
     scan = Scan.from_profiles(Tbf @ T_b, profiles, meta=meta)
-    return SimulatedCalibration(scan, Tbf, T_true, T_b, centre, sphere, int(seed))
+    return SimulatedCalibration(scan, Tbf, T_true, T_b, T_art[:3, 3].copy(), sphere, int(seed), T_art)
 
 
 def flange_poses(scan: Scan, T_flange_sensor_fallback=None) -> tuple[np.ndarray, np.ndarray]:
@@ -165,7 +218,7 @@ def write_simulated_calibration(cell_path, artefact, out_dir, at=None, n_poses: 
                                 hand_eye_error=None, realistic: bool = True) -> tuple[SimulatedCalibration, list]:
     """`bimadapt cell simulate-calibration`: DIR/calibration.npz and DIR/calibration.truth.json.
 
-    at : (3,) sphere centre in the sensor robot's base (default (1500, 0, 300)).
+    at : the artefact's place in the sensor robot's base (artefact_pose; default (1500, 0, 300)).
     hand_eye_error : (mm, deg) or None (drawn up to 2 mm / 1 deg). realistic : robot repeatability
     0.03 mm / 0.01 deg on the recorded poses (else an ideal robot).
     """
