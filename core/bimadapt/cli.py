@@ -284,7 +284,24 @@ def _cmd_cell(args) -> int:
     return EXIT_OK
 
 
-CELL_VERBS = ("calibrate-sensor", "plan-calibration", "simulate-calibration", "register-bases")
+CELL_VERBS = ("calibrate-sensor", "plan-calibration", "simulate-calibration", "register-bases", "calibrate-tcp")
+
+
+def _cmd_cell_tcp(args) -> int:
+    from . import BimAdaptError
+    from .sense.tcp import calibrate_tcp_cell
+
+    if args.sigma is not None and not (math.isfinite(args.sigma) and args.sigma > 0):
+        raise BimAdaptError(f"--sigma: expected a touch 1-sigma > 0 mm, got {args.sigma}")
+    cell, res = calibrate_tcp_cell(args.cell, args.poses, args.output, robot=args.robot, touch_sigma_mm=args.sigma)
+    r = next(x for x in cell.robots if x.tool_calibration is not None)
+    t = r.tool.frame or r.tool.value
+    print(f"{args.output}: TCP of {r.name} from {res.n_poses} touches: X {t.x:.4f}, Y {t.y:.4f}, Z {t.z:.4f} mm "
+          f"(A, B, C kept); 1-sigma {', '.join(f'{v:.4f}' for v in res.sigma_mm)} mm; residual RMS "
+          f"{res.residual_rms_mm:.4f} mm")
+    if r.tool.is_number:
+        print(f"  enter it as TOOL_DATA[{r.tool.number}] on the controller")
+    return EXIT_OK
 
 
 def _cmd_cell_register(args) -> int:
@@ -360,6 +377,16 @@ def _cell_parser(verb: str) -> argparse.ArgumentParser:
         c.add_argument("--sigma", type=float, default=0.01, help="1-sigma of one measured centre per axis, mm")
         c.add_argument("-o", "--output", required=True, metavar="NEW_CELL.toml")
         c.set_defaults(func=_cmd_cell_register)
+    elif verb == "calibrate-tcp":
+        c.description = ("the nozzle's TCP by the four-point method from touch-up flange poses; writes a NEW cell "
+                         "file")
+        c.add_argument("--poses", required=True, metavar="TOUCHES.csv",
+                       help="one touch per row: x_mm,y_mm,z_mm,a_deg,b_deg,c_deg (the flange, $TOOL=$NULLFRAME)")
+        c.add_argument("--robot", default=None, help="default: the dispenser's robot")
+        c.add_argument("--sigma", type=float, default=None,
+                       help="1-sigma of a touch, mm (default: estimated from the residuals)")
+        c.add_argument("-o", "--output", required=True, metavar="NEW_CELL.toml")
+        c.set_defaults(func=_cmd_cell_tcp)
     elif verb == "plan-calibration":
         c.description = "flange poses to scan a calibration artefact from: a CSV and a KRL program"
         c.add_argument("--artefact", default="sphere:d=50", metavar="sphere:d=MM|step:h=MM|plate:d=MM,t=MM")
@@ -634,9 +661,9 @@ def build_parser() -> argparse.ArgumentParser:
     si.set_defaults(func=_cmd_simulate)
 
     ce = sub.add_parser("cell", help="check a robot cell file and summarise it; `cell calibrate-sensor|"
-                                     "plan-calibration|simulate-calibration|register-bases` calibrate the cell",
+                                     "plan-calibration|simulate-calibration|register-bases|calibrate-tcp` calibrate the cell",
                         description="check a robot cell file and summarise it. Calibration: bimadapt cell "
-                                    "plan-calibration|simulate-calibration|calibrate-sensor|register-bases --help")
+                                    "plan-calibration|simulate-calibration|calibrate-sensor|register-bases|calibrate-tcp --help")
     ce.add_argument("cell", metavar="CELL.toml")
     ce.set_defaults(func=_cmd_cell)
 

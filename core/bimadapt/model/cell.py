@@ -192,6 +192,7 @@ class Robot:
     home: tuple | None = None
     load: Load | None = None
     kinematics: str = ""
+    tool_calibration: "ToolCalibration | None" = None
 
     @property
     def T_world_base(self) -> np.ndarray:
@@ -507,7 +508,8 @@ def _kind(v) -> str:
 
 
 _TOP = ("format", "version", "name", "description", "motion", "robots", "sensor", "dispenser")
-_ROBOT = ("name", "model", "base", "tool", "registration", "speed_at_100_percent_mm_s", "home", "load", "kinematics")
+_ROBOT = ("name", "model", "base", "tool", "registration", "speed_at_100_percent_mm_s", "home", "load", "kinematics",
+          "tool_calibration")
 _HOME = ("a1", "a2", "a3", "a4", "a5", "a6")
 _LOAD = ("mass_kg", "cm", "inertia_kg_m2")
 _SENSOR = ("robot", "profiler", "mount", "calibration")
@@ -660,6 +662,7 @@ def parse_cell(doc: dict, source: str = "cell.toml") -> Cell:
                 home=_home(rd, r, path),
                 load=_load(rd, r, path),
                 kinematics=_kinematics(rd, r, path, source),
+                tool_calibration=_parse_tool_calibration(rd, r, path),
             )
         )
     names = [r.name for r in robots]
@@ -870,6 +873,8 @@ def dump_cell(cell: Cell) -> str:
             out.append(f"load = {_toml_value(r.load)}")
         if r.kinematics:
             out.append(f"kinematics = {_toml_value(r.kinematics)}")
+        if r.tool_calibration is not None:
+            out.append(_dump_tool_calibration(r.tool_calibration))
     s = cell.sensor
     out += ["", "[sensor]", f"robot = {_toml_value(s.robot)}", f"profiler = {_toml_value(s.profiler)}",
             f"mount = {_toml_value(s.mount)}"]
@@ -971,3 +976,40 @@ def _dump_sensor_calibration(cal: SensorCalibration | None) -> list[str]:
             continue
         out.append(f"{k} = " + ("[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, tuple) else _toml_value(v)))
     return out
+
+
+# robots.tool_calibration: how and when the TCP was calibrated (bimadapt.sense.tcp)
+
+_TOOL_CALIBRATION = ("method", "date", "poses", "residual_rms_mm", "sigma_mm")
+
+
+@dataclass(frozen=True)
+class ToolCalibration:
+    """The record of a TCP calibration: method (e.g. "four-point"), date (ISO 8601), poses used,
+    residual RMS of the touches (mm), sigma_mm (3,) 1-sigma of the TCP along the flange's axes."""
+
+    method: str
+    date: str
+    poses: int
+    residual_rms_mm: float
+    sigma_mm: tuple[float, float, float]
+
+
+def _parse_tool_calibration(rd: _Reader, r: dict, path: str) -> ToolCalibration | None:
+    c = rd.table(r, "tool_calibration", path, _TOOL_CALIBRATION, required=False)
+    if c is None:
+        return None
+    p = f"{path}.tool_calibration"
+    v = c.get("sigma_mm")
+    if not isinstance(v, list) or len(v) != 3 or any(isinstance(x, bool) or not isinstance(x, (int, float))
+                                                    or not math.isfinite(x) or x < 0 for x in v):
+        rd.fail(f"{p}.sigma_mm", "expected an array of three numbers >= 0")
+    return ToolCalibration(method=rd.string(c, "method", p), date=rd.string(c, "date", p),
+                           poses=rd.integer(c, "poses", p, range(1, 1_000_000)),
+                           residual_rms_mm=rd.number(c, "residual_rms_mm", p), sigma_mm=tuple(float(x) for x in v))
+
+
+def _dump_tool_calibration(cal: ToolCalibration) -> str:
+    items = [f"{k} = {_toml_value(getattr(cal, k))}" for k in _TOOL_CALIBRATION[:4]]
+    items.append("sigma_mm = [" + ", ".join(repr(float(x)) for x in cal.sigma_mm) + "]")
+    return "tool_calibration = { " + ", ".join(items) + " }"

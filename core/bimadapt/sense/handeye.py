@@ -63,7 +63,7 @@ class CalibrationRefused(BimAdaptError):
     exit_code = EXIT_REFUSED
 
     def __init__(self, reason: Refusal, message: str):
-        super().__init__(message)
+        super().__init__(f"{message} [refused: {reason.value}]")
         self.reason = reason
 
 
