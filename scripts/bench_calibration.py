@@ -186,6 +186,7 @@ def main(argv=None):
     ap.add_argument("--artefact", default="sphere:d=50", help="sphere:d=50, step:h=20 or plate:d=30,t=10")
     ap.add_argument("--weighting", default="gls", choices=("gls", "ols"))
     ap.add_argument("--bound", action="store_true", help="print the Cramer-Rao bounds first")
+    ap.add_argument("--poses", type=int, default=30, help="flange poses per calibration (target: <= 30)")
     args = ap.parse_args(argv)
     artefact = parse_artefact(args.artefact)
     print(f"load average {os.getloadavg()[0]:.1f} (times are CPU seconds of this process); {artefact.spec}, "
@@ -198,7 +199,8 @@ def main(argv=None):
     for cname, (mm, deg, noise) in CONDITIONS.items():
         if args.realistic_only and cname != "realistic":
             continue
-        rows = calibration_errors(seeds, mm, deg, noise_scale=noise, artefact=artefact, weighting=args.weighting)
+        rows = calibration_errors(seeds, mm, deg, n_poses=args.poses, noise_scale=noise, artefact=artefact,
+                                  weighting=args.weighting)
         s = summarise(rows)
         report[cname] = {"summary": s, "rows": rows}
         print(f"{cname:24s} n={s['n']} refused={s['refused']}  p50 {s['p50_mm']:.4f} mm / {s['p50_deg']:.5f} deg  "
@@ -207,7 +209,7 @@ def main(argv=None):
               f"cpu {s['cpu_s_median']:.2f} s", flush=True)
     r = report["realistic"]["summary"]
     met = r["p95_mm"] <= 0.01 and r["p95_deg"] <= 0.005
-    print(f"target p95 <= 0.01 mm and <= 0.005 deg (realistic, 30 poses): {'met' if met else 'NOT met'}")
+    print(f"target p95 <= 0.01 mm and <= 0.005 deg (realistic, {args.poses} poses): {'met' if met else 'NOT met'}")
     if args.specimens:
         print("specimens: the bench's hand-eye error vs a calibration's residual error (realistic calibration)")
         report["specimens"] = specimens(report["realistic"]["rows"])
