@@ -69,3 +69,20 @@ def test_perception_takes_the_sensor_pose_sigma_from_the_calibration_record():
     assert o.sensor_pose_sigma_deg == pytest.approx(cal.orientation_sigma_deg)
     o2 = options_from_cell(PerceptionOptions(sensor_pose_sigma_mm=0.03), cell)
     assert o2.sensor_pose_sigma_mm == pytest.approx((0.03**2 + cal.position_sigma_mm**2) ** 0.5)
+
+
+def test_a_tool_calibration_record_is_read_written_back_and_checked(tmp_path):
+    from bimadapt.model.cell import ToolCalibration, write_cell
+
+    cell = default_cell()
+    rec = ToolCalibration(method="four-point", date="2026-12-21T19:00:00+00:00", poses=6, residual_rms_mm=0.04,
+                          sigma_mm=(0.02, 0.03, 0.01))
+    robots = tuple(dataclasses.replace(r, tool_calibration=rec) if r.name == "dispenser_arm" else r for r in cell.robots)
+    p = write_cell(dataclasses.replace(cell, robots=robots), tmp_path / "tcp.toml")
+    back = load_cell(p)
+    assert back.robot("dispenser_arm").tool_calibration == rec
+    assert back.robot("sensor_arm").tool_calibration is None
+    bad = p.read_text(encoding="utf-8").replace("sigma_mm = [0.02, 0.03, 0.01]", "sigma_mm = [0.02, -1.0, 0.01]")
+    (tmp_path / "bad.toml").write_text(bad, encoding="utf-8")
+    with pytest.raises(CellFileError, match="robots.dispenser_arm.tool_calibration.sigma_mm"):
+        load_cell(tmp_path / "bad.toml")
