@@ -1,30 +1,34 @@
-"""Hand-eye calibration of a 2D laser profiler: T_flange_sensor from scans of a precision sphere.
+"""Hand-eye calibration of a 2D laser profiler: T_flange_sensor from scans of a calibration artefact.
 
-The robot scans a sphere of known diameter from many flange poses. Every profile point (x, z) of
-pose i, mapped through the recorded flange pose and the unknown hand-eye transform, lies on the
-sphere::
+The robot scans an artefact of known geometry (a precision sphere, a step block or a plate with a
+hole: bimadapt.sense.artefact) from many flange poses. Every profile point (x, z) of pose i,
+mapped through the recorded flange pose and the unknown hand-eye transform, lies on the artefact::
 
-    p_base = T_base_flange_i @ T_flange_sensor @ [x, 0, z, 1],    |p_base - c| = R
+    p_base = T_base_flange_i @ T_flange_sensor @ [x, 0, z, 1],    d(T_base_artefact^-1 p_base) = 0
 
-so the hand-eye transform (6 parameters) and the sphere's centre c (3) follow from nonlinear least
-squares on the point-to-surface distances (scipy.optimize.least_squares, Levenberg-Marquardt's
-trust-region cousin 'trf' with a robust soft-L1 loss whose scale is the expected point noise). The
-dissertation calibrated its cell by hand (seed 4.4); this is the data-driven replacement.
+(d the artefact's signed distance; |p - c| - R for the sphere), so the hand-eye transform (6
+parameters) and the artefact's pose (the sphere's centre, 3; the others' 5 observable axes) follow
+from nonlinear least squares on the point-to-surface distances (scipy.optimize.least_squares, 'trf'
+with a robust soft-L1 loss whose scale is the expected point noise). The dissertation calibrated
+its cell by hand (seed 4.4); this is the data-driven replacement.
 
 Parameters: T_flange_sensor = [Exp(w) R0 | t0 + v], v (mm) and w (rad, rotation vector) in the
 flange frame about the believed mount (R0, t0); so the reported sigmas are along and about the
 flange's axes.
 
-Uncertainty: the covariance of (v, w, c) is the sandwich H^-1 (J^T S J) H^-1 with H = J^T J at
-the solution and S the covariance of the residuals: the profiler's range noise on every point plus
-the robot's repeatability on every recorded flange pose (a pose error moves all points of its
-profile together, so it does not average out over the points of a profile, only over poses).
+Noise and uncertainty: the residuals of one profile share its pose's repeatability error, so their
+covariance is S_i = s^2 I + G_i D G_i^T (s the profiler's range noise, D the repeatability per
+axis, G_i the residuals' derivative by the pose error). After the robust fit, generalised least
+squares whitens each profile by S_i; its covariance (J^T S^-1 J)^-1 is the Cramer-Rao bound, the
+best any unbiased estimate from these profiles can do (information_bound, plan_bound). With plain
+least squares (weighting="ols") the covariance is the sandwich H^-1 (J^T S J) H^-1.
 
-Checks (a bad calibration set is refused, never returned): fewer than ``min_poses`` usable poses;
-a condition number of the column-equilibrated Jacobian beyond ``max_condition`` (poses that leave
-a parameter unobservable, e.g. all parallel); a residual RMS beyond ``residual_factor`` x what the
-sensor noise and the robot's repeatability explain, or a fitted diameter (the diameter set free in
-a second fit) that differs from the nominal one (a wrong artefact size).
+Checks (a bad calibration set is refused, never returned; Refusal is the typed reason): fewer than
+``min_poses`` usable poses; a condition number of the column-equilibrated Jacobian beyond
+``max_condition`` (poses that leave a parameter unobservable, e.g. all parallel); a residual RMS
+beyond ``residual_factor`` x what the sensor noise and the robot's repeatability explain, or a
+fitted size (the sphere's diameter, the step's height, the hole's diameter set free in a second
+fit) that differs from the nominal one (a wrong artefact size).
 
 Example::
 
