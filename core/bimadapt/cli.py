@@ -596,8 +596,16 @@ def _cmd_batch(args) -> int:
 
 
 def _cmd_host(args) -> int:
-    from .hostapi import main as host_main
+    from .hostapi import SERVE_FLAG, main as host_main
 
+    if args.serve:
+        if args.request is not None:
+            print("bimadapt host: error: --serve reads its requests from stdin: give no REQUEST.json", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        return host_main([SERVE_FLAG])
+    if args.request is None:
+        print("bimadapt host: error: give REQUEST.json (or - for stdin), or --serve", file=sys.stderr)
+        return EXIT_BAD_INPUT
     return host_main([args.request] + ([args.response] if args.response else []))
 
 
@@ -779,9 +787,11 @@ def build_parser() -> argparse.ArgumentParser:
     ba.set_defaults(func=_cmd_batch)
 
     h = sub.add_parser("host", help="answer one host-protocol request (the CAD plugins' client; docs/host-protocol.md)")
-    h.add_argument("request", metavar="REQUEST.json", help="the request, or - for stdin")
+    h.add_argument("request", nargs="?", default=None, metavar="REQUEST.json", help="the request, or - for stdin")
     h.add_argument("response", nargs="?", default=None, metavar="RESPONSE.json",
                    help="where to write the response (default or -: stdout)")
+    h.add_argument("--serve", action="store_true",
+                   help="answer requests until stdin ends, one JSON line each way (the long-lived core)")
     h.set_defaults(func=_cmd_host)
 
     d = sub.add_parser("demo", help="the main job on the shipped sample")

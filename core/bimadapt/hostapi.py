@@ -32,6 +32,9 @@ Example::
 
     # from a shell
     # python -m bimadapt.hostapi request.json response.json
+
+``python -m bimadapt.hostapi --serve`` (``serve``) is the same protocol as one long-lived process: a
+request per line on stdin, a response per line on stdout; the host client keeps one per session.
 """
 
 from __future__ import annotations
@@ -465,7 +468,9 @@ def _arguments(request) -> tuple:
     if not isinstance(op, str) or op not in OPS:
         raise HostRequestError(f"op: unknown op {_brief(op)} (known: {', '.join(OPS)})")
     fn, spec = OPS[op]
-    args = {k: v for k, v in request.items() if k not in ("protocol", "version", "op")}
+    if "id" in request and not _request_id(request["id"]):
+        raise HostRequestError(f"id: expected a string or an integer, got {_brief(request['id'])}")
+    args = {k: v for k, v in request.items() if k not in ENVELOPE}
     unknown = sorted(set(args) - set(spec))
     if unknown:
         shown = ", ".join(_brief(k, 40) for k in unknown[:5]) + (f" and {len(unknown) - 5} more" if len(unknown) > 5 else "")
@@ -476,6 +481,14 @@ def _arguments(request) -> tuple:
         if k in args and not check(args[k]):
             raise HostRequestError(f"{op}: argument '{k}' must be {what}, got {_brief(args[k])}")
     return op, fn, {k: v for k, v in args.items() if v is not None}
+
+
+ENVELOPE = ("protocol", "version", "op", "id")
+"""A request's fields that are not the op's arguments; ``id`` (optional) is echoed in the response."""
+
+
+def _request_id(v) -> bool:
+    return isinstance(v, str) or (isinstance(v, int) and not isinstance(v, bool))
 
 
 def _envelope(**kw) -> dict:
@@ -492,7 +505,16 @@ def _one_line(text: str) -> str:
 
 
 def run(request: dict) -> dict:
-    """Answer one request dict; never raises (see the module docstring)."""
+    """Answer one request dict; never raises (see the module docstring). A request's ``id`` (a
+    string or an integer) is echoed in the response."""
+    response = _answer(request)
+    rid = request.get("id") if isinstance(request, dict) else None
+    if _request_id(rid):
+        response["id"] = rid
+    return response
+
+
+def _answer(request) -> dict:
     try:
         op, fn, args = _arguments(request)
         result = fn(**args)
@@ -558,12 +580,131 @@ def _read_request(src: str):
         return None, _envelope(ok=False, error=_one_line(exc), exit_code=EXIT_BAD_INPUT)
 
 
+# ---------------------------------------------------------------------------------------------
+# serve mode: one long-lived core process per host session
+# ---------------------------------------------------------------------------------------------
+
+SERVE_FLAG = "--serve"
+HELLO_OP = "hello"
+"""The first line a server writes: ``{"protocol", "version", "ok": true, "op": "hello", "pid", "bimadapt"}``."""
+
+
+def _line_of(response: dict) -> bytes:
+    """One response as one protocol line (UTF-8 JSON, no NaN, ending in a newline)."""
+    try:
+        return (json.dumps(_plain(response), allow_nan=False) + "\n").encode("utf-8")
+    except (TypeError, ValueError) as exc:
+        bad = _envelope(ok=False, error=_one_line(f"internal error: {type(exc).__name__}: {exc}"),
+                        exit_code=EXIT_INTERNAL)
+        if _request_id(response.get("id")):
+            bad["id"] = response["id"]
+        return (json.dumps(bad) + "\n").encode("utf-8")
+
+
+def _serve_line(line: bytes, n: int) -> dict:
+    """The response to request line ``n`` (1-based); never raises."""
+    try:
+        request = parse_request(line, f"request line {n}")
+    except HostRequestError as exc:
+        return _envelope(ok=False, error=_one_line(exc), exit_code=EXIT_BAD_INPUT)
+    try:
+        return run(request)
+    except BaseException as exc:  # noqa: BLE001 - SystemExit from a library must not end the session
+        if isinstance(exc, KeyboardInterrupt):
+            raise
+        response = _envelope(ok=False, error=_one_line(f"internal error: {type(exc).__name__}: {exc}"),
+                             exit_code=EXIT_INTERNAL)
+        rid = request.get("id") if isinstance(request, dict) else None
+        if _request_id(rid):
+            response["id"] = rid
+        return response
+
+
+def serve(stdin=None, cache: int = 4) -> int:
+    """``python -m bimadapt.hostapi --serve``: answer requests until stdin ends (exit code 0).
+
+    Each line on stdin is one request (the JSON object of a request file, at most
+    LIMITS.request_bytes); each gets one response line on stdout, in order, with the request's
+    ``id`` echoed. Blank lines are skipped. A line that is not a request is answered with an error
+    (exit_code 2) and the server goes on; so does one whose op fails. Before reading, the server
+    writes a ``hello`` line. stdout carries protocol lines only: file descriptor 1 is pointed at
+    stderr for the session (library and C-extension output, logs), the protocol goes to a private
+    copy of the original stdout.
+
+    cache : model scenes kept loaded (bimadapt.model.cache, keyed by path, size and mtime; 0: none).
+    """
+    import threading
+
+    from . import __version__
+    from .limits import LIMITS
+    from .model import cache as scene_cache
+
+    stdin = sys.stdin.buffer if stdin is None else stdin
+    sys.stdout.flush()
+    out = os.fdopen(os.dup(1), "wb", buffering=0)
+    os.dup2(2, 1)  # whatever writes to fd 1 from now on lands on stderr
+    scene_cache.enable(cache)
+
+    def send(response: dict) -> bool:
+        try:
+            out.write(_line_of(response))
+            return True
+        except (BrokenPipeError, OSError):  # the host is gone
+            return False
+
+    if not send(_envelope(ok=True, op=HELLO_OP, pid=os.getpid(), bimadapt=__version__)):
+        return 0
+    threading.Thread(target=_warm, name="bimadapt-warm", daemon=True).start()
+    limit, n = LIMITS.request_bytes, 0
+    try:
+        while True:
+            line = stdin.readline(limit + 2)  # the request, its newline and one byte more
+            if not line:
+                return 0
+            n += 1
+            if len(line) >= limit + 2 and not line.endswith(b"\n"):  # parse_request refuses the rest
+                while line and not line.endswith(b"\n"):  # skip the rest of the line
+                    line = stdin.readline(1 << 20)
+                response = _envelope(ok=False, exit_code=EXIT_BAD_INPUT, error=(
+                    f"request line {n}: the request is more than {limit:,} bytes (bimadapt.limits); "
+                    "a request holds paths and numbers, not data"))
+            elif not line.strip():
+                n -= 1
+                continue
+            else:
+                response = _serve_line(line.rstrip(b"\r\n"), n)
+            if not send(response):
+                return 0
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        scene_cache.enable(0)
+        out.close()
+
+
+def _warm() -> None:
+    """Import what ``adapt`` needs while the host is still choosing (a server's first adapt then
+    costs no import); any failure here is left to the request that needs the module."""
+    import importlib
+
+    for name in ("bimadapt.pipeline", "bimadapt.report", "bimadapt.execute.writeback", "bimadapt.execute.rhino",
+                 "bimadapt.execute.krl", "bimadapt.match.refine", "bimadapt.model.ifc"):
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001
+            return
+
+
 def main(argv=None) -> int:
     """``python -m bimadapt.hostapi REQUEST.json [RESPONSE.json]`` ('-' or absent response: stdout;
-    '-' request: stdin). Exit code: 0 ok, 2 bad input, 3 internal error; the response says why."""
+    '-' request: stdin), or ``--serve`` (see serve). Exit code: 0 ok, 2 bad input, 3 internal error;
+    the response says why."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == [SERVE_FLAG]:
+        return serve()
     if len(argv) not in (1, 2) or argv[0] in ("-h", "--help"):
-        print("usage: python -m bimadapt.hostapi REQUEST.json|- [RESPONSE.json|-]", file=sys.stderr)
+        print("usage: python -m bimadapt.hostapi REQUEST.json|- [RESPONSE.json|-]\n"
+              "       python -m bimadapt.hostapi --serve   (one request per line on stdin)", file=sys.stderr)
         return EXIT_BAD_INPUT
     src, dst = argv[0], argv[1] if len(argv) == 2 else "-"
     to_stdout = dst == "-"

@@ -31,11 +31,14 @@ def model_format(path) -> str:
 def load_model(path, joint_ids=None) -> Scene:
     """Load an IFC or USD joint model as one in-memory Scene, lengths in mm whatever the file's unit.
 
-    joint_ids: an IFC model reads only these joints' metadata (docs/loading.md); USD reads all."""
+    joint_ids: an IFC model reads only these joints' metadata (docs/loading.md); USD reads all.
+    A long-lived core process keeps the scenes it loaded (model/cache.py, off by default)."""
+    from .cache import cached_load
+
     if model_format(path) == "ifc":
         from .ifc import read_ifc
 
-        return read_ifc(path, joint_ids=joint_ids)
+        return cached_load(path, joint_ids, "ifc", lambda: read_ifc(path, joint_ids=joint_ids))
     from .usd import read_usd
 
-    return read_usd(path)
+    return cached_load(path, None, "usd", lambda: read_usd(path))
