@@ -2,8 +2,12 @@
 
 Standard library only, importable by Python 3.9 (Rhino 8's CPython) and Blender's Python. The host
 never imports bimadapt: the core needs Python 3.11 and binary wheels (open3d, ifcopenshell). This
-client writes a request to a temporary file, runs ``PY -m bimadapt.hostapi REQUEST RESPONSE`` with
-the core's interpreter as a subprocess and returns the response dict (docs/host-protocol.md).
+client talks to one long-lived core process per interpreter and host session,
+``PY -m bimadapt.hostapi --serve`` (a JSON request per line on its stdin, a response per line on its
+stdout), started on the first request and started again when it has died; its loaded models and
+compiled kernels stay warm between clicks. When that process cannot start (a core without serve
+mode), or with ``BIMADAPT_SERVE=0``, each request runs ``PY -m bimadapt.hostapi REQUEST RESPONSE``
+as a process of its own (docs/host-protocol.md).
 
 The core's interpreter is, in this order: the ``python`` argument, the environment variable
 ``BIMADAPT_PYTHON``, or the interpreter of the ``bimadapt`` command found on PATH.
@@ -22,21 +26,30 @@ Example::
     bc.load_geometry("out/geometry.json")["verdict"]
 """
 
+import atexit
+import collections
+import itertools
 import json
 import os
+import queue
 import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 
 PROTOCOL = "bimadapt-host"
 VERSION = 1
 GEOMETRY_FORMAT = "bimadapt-geometry"
 GEOMETRY_VERSION = 1
 ENV_PYTHON = "BIMADAPT_PYTHON"
+ENV_SERVE = "BIMADAPT_SERVE"
+"""Set to 0 to run every request as a process of its own (no long-lived core)."""
+START_TIMEOUT_S = 120.0
+"""How long a starting core process may take to say hello (imports under load)."""
 
 __all__ = ["BimAdaptClientError", "find_python", "request", "joints", "preview", "simulate", "adapt",
-           "export_krl", "load_geometry", "PROTOCOL", "VERSION"]
+           "export_krl", "load_geometry", "shutdown", "PROTOCOL", "VERSION"]
 
 
 class BimAdaptClientError(Exception):
@@ -105,27 +118,192 @@ def _last_lines(text, n=3):
     return " | ".join(lines[-n:])
 
 
+def _popen_kwargs():
+    if sys.platform == "win32":  # no console window flashing up over the CAD host
+        return {"creationflags": getattr(subprocess, "CREATE_NO_WINDOW", 0)}
+    return {}
+
+
+class _ServerUnavailable(Exception):
+    """The long-lived core process could not be started: use a process per request."""
+
+
+class _Server(object):
+    """One ``PY -m bimadapt.hostapi --serve`` process: requests one at a time, answers matched by id."""
+
+    def __init__(self, python):
+        self.python = python
+        self.proc = None
+        self.lock = threading.Lock()
+        self.lines = None
+        self.stderr = collections.deque(maxlen=20)
+        self.ids = itertools.count(1)
+
+    def alive(self):
+        return self.proc is not None and self.proc.poll() is None
+
+    def start(self):
+        try:
+            proc = subprocess.Popen([self.python, "-m", "bimadapt.hostapi", "--serve"], stdin=subprocess.PIPE,
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_child_env(),
+                                    **_popen_kwargs())
+        except OSError as exc:
+            raise _ServerUnavailable(str(exc))
+        lines, tail = queue.Queue(), collections.deque(maxlen=20)
+        threading.Thread(target=_pump, args=(proc.stdout, lines.put), daemon=True).start()
+        threading.Thread(target=_pump, args=(proc.stderr, _keep_tail(tail)), daemon=True).start()
+        self.proc, self.lines, self.stderr = proc, lines, tail
+        hello = self._read(START_TIMEOUT_S)
+        if not (isinstance(hello, dict) and hello.get("op") == "hello" and hello.get("ok")):
+            self.stop()
+            raise _ServerUnavailable("no hello from the core")
+
+    def stop(self):
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return
+        try:
+            proc.stdin.close()  # the server ends at the end of its input
+        except OSError:
+            pass
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+    def _read(self, timeout):
+        """The next response dict; None when the process ended; raises queue.Empty on timeout."""
+        line = self.lines.get(timeout=timeout)
+        if line is None:
+            return None
+        try:
+            return json.loads(line.decode("utf-8"))
+        except ValueError:
+            return {"protocol": None}
+
+    def ask(self, req, timeout):
+        """The response to ``req``, from the running process, or from a new one when it has died
+        (also while answering: it is sent once more). Raises _ServerUnavailable when no process
+        starts, BimAdaptClientError on a timeout or when the new process dies too."""
+        with self.lock:
+            for attempt in (1, 2):
+                if not self.alive():
+                    self.start()
+                rid = next(self.ids)
+                line = (json.dumps(dict(req, id=rid)) + "\n").encode("utf-8")
+                try:
+                    self.proc.stdin.write(line)
+                    self.proc.stdin.flush()
+                    response = self._read(timeout)
+                except queue.Empty:
+                    self.kill()
+                    raise BimAdaptClientError("%s: the core did not answer within %s s" % (req["op"], timeout))
+                except OSError:  # broken pipe: it died before reading
+                    response = None
+                if response is not None and response.get("id") == rid:
+                    response.pop("id", None)
+                    return response
+                code = self.kill()
+                if attempt == 2:
+                    why = _last_lines("\n".join(self.stderr)) or "no output"
+                    raise BimAdaptClientError("%s: the core (%s) exited with code %s without a response: %s"
+                                              % (req["op"], self.python, code, why), exit_code=code)
+
+    def kill(self):
+        """Stop the process at once (it hangs or answered out of turn); its exit code."""
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return None
+        if proc.poll() is None:
+            proc.kill()
+        return proc.wait()
+
+
+def _pump(stream, put):
+    """Forward every line (bytes) of ``stream`` to ``put``, then None at its end."""
+    try:
+        for line in iter(stream.readline, b""):
+            put(line)
+    except (OSError, ValueError):
+        pass
+    put(None)
+
+
+def _keep_tail(tail):
+    """A ``put`` for _pump that keeps the last lines of a stream as text in ``tail`` (a deque)."""
+    def put(line):
+        if line is not None:
+            tail.append(line.decode("utf-8", "replace").rstrip())
+    return put
+
+
+_SERVERS = {}
+_NO_SERVER = set()
+_SERVERS_LOCK = threading.Lock()
+
+
+def _server(python):
+    """The session's core process for interpreter ``python`` (not started yet), None if disabled."""
+    if os.environ.get(ENV_SERVE, "1").strip().lower() in ("0", "no", "false", "off"):
+        return None
+    with _SERVERS_LOCK:
+        if python in _NO_SERVER:
+            return None
+        if python not in _SERVERS:
+            _SERVERS[python] = _Server(python)
+        return _SERVERS[python]
+
+
+def shutdown():
+    """End the session's core processes (also done when the host's Python exits)."""
+    with _SERVERS_LOCK:
+        servers = list(_SERVERS.values())
+        _SERVERS.clear()
+    for s in servers:
+        s.stop()
+
+
+atexit.register(shutdown)
+
+
 def request(op, python=None, timeout=None, **arguments):
     """Send one request ``op`` with ``arguments`` (None values are left out) and return the response.
 
     timeout : seconds before the core is stopped (None: wait). Raises BimAdaptClientError.
+    The session's long-lived core process answers it (started now if needed); when that process
+    cannot start, a process of its own does. Relative paths are the core's to resolve: the client's
+    op functions send absolute ones.
     """
     py = find_python(python)
     req = {"protocol": PROTOCOL, "version": VERSION, "op": op}
     req.update({k: v for k, v in arguments.items() if v is not None})
+    server = _server(py)
+    response = None
+    if server is not None:
+        try:
+            response = server.ask(req, timeout)
+        except _ServerUnavailable:
+            with _SERVERS_LOCK:
+                _NO_SERVER.add(py)
+    if response is None:
+        response = _request_once(py, req, timeout)
+    return _checked(op, response)
+
+
+def _request_once(py, req, timeout):
+    """The response to ``req`` from a process of its own (``PY -m bimadapt.hostapi REQ RESP``)."""
+    op = req["op"]
     tmp = tempfile.mkdtemp(prefix="bimadapt-host-")
     req_path = os.path.join(tmp, "request.json")
     resp_path = os.path.join(tmp, "response.json")
     try:
         with open(req_path, "w", encoding="utf-8") as fh:
             json.dump(req, fh)
-        kwargs = {}
-        if sys.platform == "win32":  # no console window flashing up over the CAD host
-            kwargs["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
         try:
             proc = subprocess.run([py, "-m", "bimadapt.hostapi", req_path, resp_path], stdin=subprocess.DEVNULL,
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_child_env(), timeout=timeout,
-                                  **kwargs)
+                                  **_popen_kwargs())
         except subprocess.TimeoutExpired:
             raise BimAdaptClientError("%s: the core did not answer within %s s" % (op, timeout))
         except OSError as exc:
@@ -142,6 +320,13 @@ def request(op, python=None, timeout=None, **arguments):
         shutil.rmtree(tmp, ignore_errors=True)
     if not isinstance(response, dict) or response.get("protocol") != PROTOCOL:
         raise BimAdaptClientError("%s: the core's answer is not a %s response" % (op, PROTOCOL), exit_code=proc.returncode)
+    return response
+
+
+def _checked(op, response):
+    """``response`` when ok, else BimAdaptClientError with the core's one-line message."""
+    if not isinstance(response, dict) or response.get("protocol") != PROTOCOL:
+        raise BimAdaptClientError("%s: the core's answer is not a %s response" % (op, PROTOCOL))
     if not response.get("ok"):
         raise BimAdaptClientError(response.get("error") or "%s failed" % op, exit_code=response.get("exit_code"),
                                   response=response)

@@ -111,6 +111,7 @@ def test_a_hosts_pythonpath_does_not_leak_into_the_core(monkeypatch, tmp_path):
     fake.mkdir()
     (fake / "__init__.py").write_text("raise ImportError('the host shadowed bimadapt')\n", encoding="utf-8")
     monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    bc.shutdown()  # the core process starts now, under the host's PYTHONPATH
     assert bc.joints(MODEL, python=CORE_PY)["ok"]
 
 
