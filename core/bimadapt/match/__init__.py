@@ -6,18 +6,32 @@ Pose convention (``types``): an in-plane pose (x, z, theta deg) maps MODEL point
 p' = R(theta) p + (x, z), theta positive from +x towards +z.
 """
 
-from .associate import (ProfileModel, SceneModel, SeedSceneModel, associate_points, fit_scene, fit_workpiece,
-                        model_profile, model_profile_grcsm, prepare_scene, prepare_scene_grcsm)
-from .bnb import bnb_match
-from .brute import brute_match, brute_scores
-from .cicp import cicp_match
-from .grcsm import agreement_rate, build_grcsm_tables, grcsm_brute, grcsm_match
-from .icp import icp_match
-from .lookup import PrecomputedTable, SceneTables, SeedPyramid, build_precomputed, build_scene_tables, build_seed_pyramid
-from .options import (AssociationOptions, BnbOptions, CicpOptions, GrcsmOptions, IcpOptions, RefineOptions,
-                      PRESETS, mrcsm)
-from .refine import refine
-from .types import IDENTITY, FitResult, Pose2D, SearchWindow
+import importlib
+
+_API = {
+    "associate": ("ProfileModel", "SceneModel", "SeedSceneModel", "associate_points", "fit_scene", "fit_workpiece",
+                  "model_profile", "model_profile_grcsm", "prepare_scene", "prepare_scene_grcsm"),
+    "bnb": ("bnb_match",), "brute": ("brute_match", "brute_scores"), "cicp": ("cicp_match",),
+    "grcsm": ("agreement_rate", "build_grcsm_tables", "grcsm_brute", "grcsm_match"),
+    "icp": ("icp_match",),  # the one user of open3d: imported when the ICP baseline is asked for
+    "lookup": ("PrecomputedTable", "SceneTables", "SeedPyramid", "build_precomputed", "build_scene_tables",
+               "build_seed_pyramid"),
+    "options": ("AssociationOptions", "BnbOptions", "CicpOptions", "GrcsmOptions", "IcpOptions", "RefineOptions",
+                "PRESETS", "mrcsm"),
+    "refine": ("refine",), "types": ("IDENTITY", "FitResult", "Pose2D", "SearchWindow"),
+}
+_MODULE_OF = {name: module for module, names in _API.items() for name in names}
+
+
+def __getattr__(name):
+    """The names below load their module on first use (``import bimadapt.match.types`` stays cheap)."""
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "AssociationOptions", "BnbOptions", "CicpOptions", "FitResult", "GrcsmOptions", "IDENTITY", "IcpOptions",
@@ -27,3 +41,7 @@ __all__ = [
     "fit_scene", "fit_workpiece", "grcsm_brute", "grcsm_match", "icp_match", "model_profile", "mrcsm",
     "prepare_scene", "refine", "SeedSceneModel", "model_profile_grcsm", "prepare_scene_grcsm",
 ]
+
+
+def __dir__():
+    return __all__
