@@ -246,6 +246,9 @@ def _resample(ring, m: int) -> np.ndarray:
     return np.column_stack([np.interp(t, d, closed[:, 0]), np.interp(t, d, closed[:, 1])])
 
 
+_LAST_MESHES: list = []  # [(scene, joint, perceived, meshes)] of the last call
+
+
 def perceived_meshes(scene: Scene, joint: Joint, perceived) -> dict:
     """{workpiece id: list of (vertices (V, 3) mm robot frame, faces (F, 3) int)} lofted from the
     perceived profiles; one closed piece per run of consecutive fitted profiles (at least two).
@@ -253,7 +256,18 @@ def perceived_meshes(scene: Scene, joint: Joint, perceived) -> dict:
     At each profile the designed section of the workpiece in the scan plane (decompose.section) is
     moved by that workpiece's fit. Sections whose vertex counts differ along the run are resampled
     by arc length to a common count (a non-uniform element), else kept and aligned cyclically.
+    The answer for the same three objects is computed once (adapt's writers, the report and the
+    host's geometry all ask for it; the arrays are shared: read them, do not change them).
     """
+    for s, j, p, meshes in _LAST_MESHES:
+        if s is scene and j is joint and p is perceived:
+            return meshes
+    meshes = _perceived_meshes(scene, joint, perceived)
+    _LAST_MESHES[:] = [(scene, joint, perceived, meshes)]
+    return meshes
+
+
+def _perceived_meshes(scene: Scene, joint: Joint, perceived) -> dict:
     from ..decompose.section import scan_plane_section
 
     pj = perceived
