@@ -104,12 +104,25 @@ def expected_view_png(out_png, scene, joint, section, visible, spec, T_world_sen
     plt.close(fig)
 
 
+def _figure(*grid, figsize, **kw):
+    """(figure, axes) of ``Figure.subplots(*grid, **kw)`` on an Agg canvas, without pyplot's figure
+    manager (a report's figures are never shown, and nothing needs closing)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(*grid, **kw)
+
+
 def _png_data_uri(fig) -> str:
+    """The figure as a PNG data URI at 100 dpi. PNG is lossless: the fastest zlib level gives the
+    same pixels as the default one, in ~10 % more bytes and a third of the encoding time."""
     import base64
     import io
 
     buf = io.BytesIO()
-    fig.savefig(buf, dpi=100, format="png")
+    fig.savefig(buf, dpi=100, format="png", pil_kwargs={"compress_level": 1})
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
@@ -117,7 +130,6 @@ def _along_joint_figure(joint, perceived, fill_plan):
     """Design against perceived along the joint (like seed Figs 4.32-4.34): Y, Z, Rot-X/Y/Z, width, area."""
     from .frames import invert, matrix_to_euler_xyz
 
-    plt = _plt()
     s = np.asarray(fill_plan.stations_mm)
     T_design = np.stack([joint.frame_at(v) for v in s])
     planned = np.all(np.isfinite(fill_plan.T_world_gap), axis=(1, 2))
@@ -134,7 +146,7 @@ def _along_joint_figure(joint, perceived, fill_plan):
     raw = 0.5 * (perceived.corners[:, 0] + perceived.corners[:, 2])
     raw_j = np.einsum("ij,nj->ni", E, np.column_stack([raw, np.ones(len(raw))]))[:, :3]
     raw_j[~perceived.ok] = np.nan
-    fig, axes = plt.subplots(4, 2, figsize=(12, 11), sharex=True)
+    fig, axes = _figure(4, 2, figsize=(12, 11), sharex=True)
     rows = [
         (axes[0, 0], "lateral (mm)", pos_d[:, 0], pos_p[:, 0], raw_j[:, 0] if len(raw_j) == len(s) else None),
         (axes[0, 1], "height (mm)", pos_d[:, 1], pos_p[:, 1], raw_j[:, 1] if len(raw_j) == len(s) else None),
@@ -162,14 +174,11 @@ def _along_joint_figure(joint, perceived, fill_plan):
         a.set_xlabel("station s (mm)")
     fig.suptitle("design against perceived along the joint (joint frame: x across, y towards the fill side)")
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.05, top=0.95, wspace=0.18, hspace=0.12)  # tight_layout costs a draw
-    uri = _png_data_uri(fig)
-    plt.close(fig)
-    return uri
+    return _png_data_uri(fig)
 
 
 def _sections_figure(scan, perceived, picks):
-    plt = _plt()
-    fig, axes = plt.subplots(1, len(picks), figsize=(4 * len(picks), 4), squeeze=False)
+    fig, axes = _figure(1, len(picks), figsize=(4 * len(picks), 4), squeeze=False)
     for ax, i in zip(axes[0], picks):
         pts = scan.profile(i)
         c = perceived.corners_sensor[i]
@@ -192,9 +201,7 @@ def _sections_figure(scan, perceived, picks):
     axes[0, 0].set_ylabel("sensor z (mm)")
     axes[0, 0].legend(fontsize=7)
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.86, wspace=0.25)
-    uri = _png_data_uri(fig)
-    plt.close(fig)
-    return uri
+    return _png_data_uri(fig)
 
 
 def _axes_panel(reach, stations_mm) -> str:
