@@ -1,0 +1,146 @@
+"""What a click costs: ``adapt`` on a 120 mm joint, 61 Gocator profiles, model to KRL + report, as a
+fresh process and on the warm long-lived core process (``hostapi --serve``, the CAD hosts' route).
+
+The joint: the shipped straight specimen (scripts/sample_profiles.py, seed 4.4.3, a 4 x 15 mm gap)
+made 120 mm long, written to a temporary IFC; its left-right as-built scanned by the realistic
+Gocator 2350 simulation (seed 0, a profile every 2 mm: 61 profiles).
+
+- fresh: ``bimadapt adapt`` as a new process each run, wall time and its CPU time (user + system,
+  from the child's rusage); numba's disk cache is warmed by one untimed run first, so no run pays
+  for compiling (a fresh install's first run does: ~20 s, once).
+- warm: one ``python -m bimadapt.hostapi --serve`` process through the host client
+  (plugin/client/bimadapt_client.py); one untimed adapt first, then each run's wall time at the
+  client and the server's CPU time (from /proc, Linux).
+
+Median of ``--runs`` runs each (default 5); also the split of the fresh run's own timings
+(plan.json timings_s: load, perceive, plan, reach) and its import time.
+
+    .venv/bin/python scripts/bench_latency.py [--runs 5] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(ROOT / "plugin" / "client"))
+
+LENGTH_MM = 120.0
+STEP_MM = 2.0
+
+
+def make_joint(folder: Path) -> tuple[Path, Path]:
+    """The 120 mm specimen (IFC) and its simulated scan (.npz) in ``folder``."""
+    import sample_profiles as sp
+    from make_samples import designs
+
+    from bimadapt.model.ifc import write_ifc
+    from bimadapt.model import load_model
+    from bimadapt.sense.plan import PlanOptions
+    from bimadapt.sense.scenario import simulate_joint
+
+    faces = [
+        ("specimen_block_a", "workpiece_a", "IfcBuildingElementProxy", sp._rect(-100, -15, -2, 0), LENGTH_MM, 0.0),
+        ("specimen_block_b", "workpiece_b", "IfcBuildingElementProxy", sp._rect(2, -15, 100, 0), LENGTH_MM, 0.0),
+    ]
+    spec = sp._sample("specimen_120", "Straight specimen, 120 mm long", "butt", "square",
+                      [(-2, 0), (-2, -15), (2, 0), (2, -15)], faces, LENGTH_MM)
+    elements, joints = designs(spec)
+    model = folder / "specimen_120.ifc"
+    write_ifc(model, "specimen_120", elements, joints, schema="IFC4")
+    scene = load_model(model)
+    run = simulate_joint(scene, scene.only_joint(), "left-right", "gocator2350", condition="realistic", seed=0,
+                         plan_options=PlanOptions(step_mm=STEP_MM))
+    scan, _ = run.save(folder / "scan.npz", str(model))
+    return model, Path(scan)
+
+
+def fresh_run(model, scan, out) -> tuple[float, float]:
+    """(wall s, CPU s) of ``bimadapt adapt`` as a new process."""
+    cmd = [str(Path(sys.executable).parent / "bimadapt"), "adapt", str(model), "--scan", str(scan), "--out", str(out)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode not in (0, 1):
+        raise SystemExit(f"adapt failed ({p.returncode}): {p.stderr.decode()[-500:]}")
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def _cpu_of(pid: int) -> float:
+    """CPU seconds (user + system) of a live process, from /proc/PID/stat."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def warm_runs(model, scan, folder: Path, runs: int) -> list[tuple[float, float]]:
+    import bimadapt_client as bc
+
+    py = sys.executable
+    bc.adapt(model, None, scan, folder / "warm0", python=py)  # starts the server, loads, compiles
+    pid = bc._SERVERS[py].proc.pid
+    out = []
+    for k in range(runs):
+        c, t = _cpu_of(pid), time.perf_counter()
+        bc.adapt(model, None, scan, folder / f"warm{k + 1}", python=py)
+        out.append((time.perf_counter() - t, _cpu_of(pid) - c))
+    bc.shutdown()
+    return out
+
+
+def import_time(model, scan, out) -> float:
+    """Seconds of imports in a fresh ``python -X importtime -m bimadapt adapt`` (the top-level sum)."""
+    p = subprocess.run([sys.executable, "-X", "importtime", "-m", "bimadapt", "adapt", str(model), "--scan", str(scan),
+                        "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    total = 0
+    for line in p.stderr.splitlines():
+        parts = line.split("|")
+        if line.startswith("import time:") and len(parts) == 3 and parts[1].strip().isdigit():
+            if parts[2].startswith(" ") and not parts[2].startswith("  "):  # top level: its cumulative time
+                total += int(parts[1])
+    return total / 1e6
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    folder = Path(tempfile.mkdtemp(prefix="bench-latency-"))
+    model, scan = make_joint(folder)
+    fresh_run(model, scan, folder / "fresh0")  # numba's disk cache, the OS file cache
+    fresh = [fresh_run(model, scan, folder / f"fresh{k + 1}") for k in range(args.runs)]
+    timings = json.loads((folder / f"fresh{args.runs}" / "plan.json").read_text())["timings_s"]
+    warm = warm_runs(model, scan, folder, args.runs)
+    imports = import_time(model, scan, folder / "imports")
+    med = lambda xs: statistics.median(xs)  # noqa: E731
+    res = {"profiles": json.loads((folder / "fresh1" / "plan.json").read_text())["profiles"], "runs": args.runs,
+           "fresh_wall_s": med([w for w, _ in fresh]), "fresh_cpu_s": med([c for _, c in fresh]),
+           "warm_wall_s": med([w for w, _ in warm]), "warm_cpu_s": med([c for _, c in warm]),
+           "fresh_imports_s": imports, "fresh_timings_s": timings,
+           "load_avg_1min": os.getloadavg()[0]}
+    if args.json:
+        print(json.dumps(res, indent=1))
+    else:
+        print(f"adapt, {LENGTH_MM:g} mm joint, {res['profiles']} Gocator profiles, model -> KRL + report "
+              f"(median of {args.runs}; load average {res['load_avg_1min']:.1f})")
+        print(f"  fresh process   wall {res['fresh_wall_s']:.2f} s   cpu {res['fresh_cpu_s']:.2f} s   "
+              f"(imports {imports:.2f} s; numba cache warm)")
+        print(f"  warm core       wall {res['warm_wall_s']:.2f} s   cpu {res['warm_cpu_s']:.2f} s")
+        print("  fresh run's stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
