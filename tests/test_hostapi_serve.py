@@ -181,3 +181,13 @@ def test_the_scene_cache_keys_on_path_size_and_mtime(tmp_path):
         assert load_model(m) is not b
     finally:
         cache.enable(0)
+
+
+def test_the_command_line_serves_too():
+    exe = str(Path(sys.executable).parent / "bimadapt")
+    p = subprocess.run([exe, "host", "--serve"], input=json.dumps(req("joints", model=str(MODEL), id=7)).encode() + b"\n",
+                       capture_output=True, timeout=120)
+    lines = [json.loads(x) for x in p.stdout.splitlines()]
+    assert p.returncode == 0 and [r["op"] for r in lines] == [H.HELLO_OP, "joints"] and lines[1]["id"] == 7
+    p = subprocess.run([exe, "host"], capture_output=True, timeout=120)
+    assert p.returncode == 2 and b"--serve" in p.stderr
