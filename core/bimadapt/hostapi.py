@@ -633,8 +633,6 @@ def serve(stdin=None, cache: int = 4) -> int:
 
     cache : model scenes kept loaded (bimadapt.model.cache, keyed by path, size and mtime; 0: none).
     """
-    import threading
-
     from . import __version__
     from .limits import LIMITS
     from .model import cache as scene_cache
@@ -654,8 +652,7 @@ def serve(stdin=None, cache: int = 4) -> int:
 
     if not send(_envelope(ok=True, op=HELLO_OP, pid=os.getpid(), bimadapt=__version__)):
         return 0
-    threading.Thread(target=_warm, name="bimadapt-warm", daemon=True).start()
-    limit, n = LIMITS.request_bytes, 0
+    limit, n, warmed = LIMITS.request_bytes, 0, False
     try:
         while True:
             line = stdin.readline(limit + 2)  # the request, its newline and one byte more
@@ -675,6 +672,9 @@ def serve(stdin=None, cache: int = 4) -> int:
                 response = _serve_line(line.rstrip(b"\r\n"), n)
             if not send(response):
                 return 0
+            if not warmed:  # after the first answer, while the host is busy with it: no thread, no race
+                _warm()
+                warmed = True
     except KeyboardInterrupt:
         return 0
     finally:
@@ -683,8 +683,9 @@ def serve(stdin=None, cache: int = 4) -> int:
 
 
 def _warm() -> None:
-    """Import what ``adapt`` needs while the host is still choosing (a server's first adapt then
-    costs no import); any failure here is left to the request that needs the module."""
+    """Import what ``adapt`` needs, after the server's first answer, while the host is still
+    choosing (its first adapt then costs no import); a failure is left to the request that needs
+    the module."""
     import importlib
 
     for name in ("bimadapt.pipeline", "bimadapt.report", "bimadapt.execute.writeback", "bimadapt.execute.rhino",
