@@ -1,6 +1,5 @@
 """BCF issues for joints beyond the construction tolerances or refused (execute/bcf.py, issue 16)."""
 
-import os
 import zipfile
 from pathlib import Path
 
@@ -105,15 +104,14 @@ def test_the_camera_looks_from_the_fill_side_with_a_world_up_unless_it_looks_dow
     assert abs(d @ up) < 1e-9 and up[2] > 0 and pos[1] < -900 and pos[2] > 0  # in front, a little above
 
 
-XSD = os.environ.get("BIMADAPT_BCF_XSD")  # a folder with buildingSMART's BCF 2.1 markup/visinfo/project/version .xsd
+XSD = ROOT / "tests" / "data" / "bcf21"  # buildingSMART's BCF 2.1 XSDs, vendored unmodified (README.md there)
 
 
-@pytest.mark.skipif(not XSD, reason="set BIMADAPT_BCF_XSD to a folder with the BCF 2.1 XSDs (buildingSMART BCF-XML)")
 def test_every_part_of_the_bcf_validates_against_the_bcf_2_1_schemas(scene_joint, tmp_path):
     import xmlschema
 
     path = write_bcf(tmp_path / "issues.bcfzip", [_issue(scene_joint, refusals=["gap too narrow"])])
-    schemas = {s: xmlschema.XMLSchema(str(Path(XSD) / f"{s}.xsd")) for s in ("markup", "visinfo", "project", "version")}
+    schemas = {s: xmlschema.XMLSchema(str(XSD / f"{s}.xsd")) for s in ("markup", "visinfo", "project", "version")}
     kinds = {".bcf": "markup", ".bcfv": "visinfo", ".bcfp": "project", ".version": "version"}
     seen = set()
     with zipfile.ZipFile(path) as z:
@@ -123,6 +121,11 @@ def test_every_part_of_the_bcf_validates_against_the_bcf_2_1_schemas(scene_joint
                 schemas[kind].validate(z.read(name).decode("utf-8"))
                 seen.add(kind)
     assert seen == set(schemas)
+    # the check can fail: a topic without its mandatory Guid is refused by the schema
+    with zipfile.ZipFile(path) as z:
+        markup = next(z.read(n).decode("utf-8") for n in z.namelist() if n.endswith(".bcf"))
+    broken = markup.replace(' Guid="', ' Id="', 1)
+    assert broken != markup and not schemas["markup"].is_valid(broken)
 
 
 def test_adapt_writes_a_bcf_issue_for_a_refused_joint_and_the_batch_merges_them(tmp_path):
