@@ -352,7 +352,7 @@ def _joint_elements(f) -> list:
     return [found[k] for k in sorted(found)]
 
 
-def read_ifc(path, options: LoadOptions | None = None, joint_ids=None) -> Scene:
+def read_ifc(path, options: LoadOptions | None = None, joint_ids=None, ifc_file=None) -> Scene:
     """Load an IFC joint model as a Scene in mm (see module docstring), without tessellating anything.
 
     The joints are read from their metadata alone; ``scene.objects`` is a LazyObjects whose keys are
@@ -360,12 +360,12 @@ def read_ifc(path, options: LoadOptions | None = None, joint_ids=None) -> Scene:
     boxes estimated on first use), and ``scene.for_joint(joint, reach_mm)`` tessellates just what
     perceiving one joint needs. joint_ids: read only these joints' metadata (what ``adapt`` needs of
     a building with thousands); when one of them is not a joint, all are read, so that the error
-    lists them.
+    lists them. ifc_file: the model at ``path``, already open (validate reads it once).
     """
     from .scene import LazyObjects
 
     opt = options or LoadOptions()
-    f = open_ifc(path)
+    f = open_ifc(path) if ifc_file is None else ifc_file
     mm, deg = length_scale_to_mm(f), angle_scale_to_deg(f)
     joints_el = _joint_elements(f)
     joint_ids_all = {e.GlobalId for e in joints_el}
@@ -845,28 +845,34 @@ def write_ifc(path, name: str, elements: list[ElementDesign], joints: list[Joint
         f.write(str(tmp))
 
 
-def validate_ifc_file(path) -> list[str]:
-    """Express-rule validation with ifcopenshell.validate; returns the issues as lines (empty = valid)."""
+def validate_ifc_file(path, f=None) -> list[str]:
+    """Express-rule validation with ifcopenshell.validate; returns the issues as lines (empty = valid).
+
+    f: the model, already open (else ``path`` is opened). The rules are compiled once per ifcopenshell
+    version and schema and cached on disk (model.express)."""
     import logging
 
     import ifcopenshell.validate as iv
 
-    f = open_ifc(path)
+    from .express import rules_cached
+
+    f = open_ifc(path) if f is None else f
     logger = logging.getLogger(f"bimadapt.validate.{id(f)}")
     logger.propagate = False
     handler = iv.json_logger()
     try:
-        iv.validate(f, handler, express_rules=True)
+        with rules_cached(f.schema_identifier):
+            iv.validate(f, handler, express_rules=True)
     except Exception as exc:  # noqa: BLE001 - the validator itself fails on some malformed files
         return [f"ifcopenshell.validate could not check the file ({type(exc).__name__}: {exc})"]
     return [f"{s.get('instance', '')}: {s.get('message', s)}".strip(": ") for s in handler.statements]
 
 
-def ids_report(path, ids_path) -> tuple[bool, list[str]]:
-    """Check the model against an IDS file with ifctester; (passed, failure lines)."""
+def ids_report(path, ids_path, f=None) -> tuple[bool, list[str]]:
+    """Check the model against an IDS file with ifctester; (passed, failure lines). f: the model, already open."""
     from ifctester import ids as I
 
-    f = open_ifc(path)
+    f = open_ifc(path) if f is None else f
     spec = I.open(str(ids_path))
     try:
         spec.validate(f)

@@ -267,6 +267,9 @@ class LazyObjects(Mapping):
             raise KeyError(key)
         return w
 
+    def __contains__(self, key) -> bool:  # without tessellating: an element with a Body not found unusable
+        return key in self.info and self._cache.get(key, True) is not None
+
     def __iter__(self):
         return iter(self.info)
 

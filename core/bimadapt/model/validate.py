@@ -72,21 +72,24 @@ def validate_model(path, ids_path=None, progress=None) -> Verdict:
     step = progress or (lambda name: None)
     fmt = model_format(path)
     checks = []
+    f = None
     if fmt == "ifc":
-        from .ifc import ids_report, validate_ifc_file
+        from .ifc import ids_report, open_ifc, validate_ifc_file
 
+        try:
+            f = open_ifc(path)  # opened once for every check below
+        except BimAdaptError as exc:
+            return Verdict(str(path), fmt, [Check("ifcopenshell.validate (express rules)", False, [str(exc)])])
         step("express rules (ifcopenshell.validate)")
-        issues = validate_ifc_file(path)
+        issues = validate_ifc_file(path, f)
         checks.append(Check("ifcopenshell.validate (express rules)", not issues, issues))
-        from .ifc import open_ifc
-
-        if open_ifc(path).schema == "IFC2X3":
+        if f.schema == "IFC2X3":
             # the IDS's applicability names IFC4 and IFC4X3 (ifctester 0.9 cannot check IFC2X3 bounded
             # values); an IFC2X3 model is checked by the express rules and bimadapt's own reading below
             checks.append(Check("IDS bimadapt.ids (ifctester): not applicable to IFC2X3", True))
         else:
             step("IDS bimadapt.ids (ifctester)")
-            ok, fails = ids_report(path, ids_path or ids_file())
+            ok, fails = ids_report(path, ids_path or ids_file(), f)
             checks.append(Check("IDS bimadapt.ids (ifctester)", ok, fails))
     else:
         from .usd import validate_usd_file
@@ -97,16 +100,25 @@ def validate_model(path, ids_path=None, progress=None) -> Verdict:
     n = 0
     step("bimadapt joints (loading the scene)")
     try:
-        scene = load_model(path)
+        if f is not None:
+            from .ifc import read_ifc
+
+            scene = read_ifc(path, ifc_file=f)
+        else:
+            scene = load_model(path)
         n = len(scene.joints)
         issues = []
         for joint in scene.joints.values():
             try:
-                check_joint_in_scene(scene, joint)
+                check_joint_in_scene(scene, joint, coordinates=False)
             except BimAdaptError as exc:
                 issues.append(str(exc))
+        try:
+            check_coordinates(scene)  # once for the model, from the elements' boxes (no tessellation)
+        except BimAdaptError as exc:
+            issues.append(str(exc))
         if n == 0:
-            site = _site_check(path, step) if fmt == "ifc" else None
+            site = _site_check(path, step, f) if fmt == "ifc" else None
             if site is not None:
                 checks.append(site)
                 return Verdict(str(path), fmt, checks, 0, kind="site model")
@@ -117,26 +129,45 @@ def validate_model(path, ids_path=None, progress=None) -> Verdict:
     return Verdict(str(path), fmt, checks, n)
 
 
-def check_joint_in_scene(scene, joint) -> None:
+def check_joint_in_scene(scene, joint, coordinates: bool = True) -> None:
     """The checks of one joint against its model that ``validate`` and ``adapt`` share (the reader
     has already run model.metadata.check_joint on its values): both workpieces exist with geometry
-    and are two different elements. Raises MetadataError naming the model and the joint."""
+    and are two different elements. Raises MetadataError naming the model and the joint.
+    coordinates: also check_coordinates(scene) (validate checks them once for the whole model)."""
     from ..errors import MetadataError
     from .metadata import check_joint
-
-    import numpy as np
-
-    from ..errors import GeometryError
 
     where = f"{scene.source}: joint {joint.id}"
     for role, wid in (("A", joint.workpiece_a), ("B", joint.workpiece_b)):
         if wid not in scene.objects:
             raise MetadataError(f"{where}: workpiece {role} {wid} is not an element with geometry in the model")
     check_joint(joint, where)
-    for obj in scene.objects.values():  # what the ray caster meets: finite, within reach of arithmetic
-        v = np.asarray(obj.vertices, dtype=np.float64)
-        if v.size and not np.all(np.abs(v) <= MAX_COORDINATE_MM):
-            raise GeometryError(f"{scene.source}: element {obj.name} ({obj.id}) has a vertex beyond "
+    if coordinates:
+        check_coordinates(scene)
+
+
+def check_coordinates(scene) -> None:
+    """Every element is finite and within +-MAX_COORDINATE_MM (what the ray caster meets must be within
+    reach of arithmetic): the vertices of a loaded scene (a joint's), the boxes estimated from the
+    representation of a lazily loaded IFC model (model.bounds; only an element without one is
+    tessellated). Raises
+    GeometryError naming the element."""
+    import numpy as np
+
+    from ..errors import GeometryError
+    from .scene import LazyObjects
+
+    if isinstance(scene.objects, LazyObjects):  # an element without a box estimate is tessellated
+        boxes = scene.objects.bounds
+        unknown = scene.objects.load([k for k in scene.objects.info if boxes.get(k) is None], fine=())
+        pts = ((k, scene.objects.info[k][0], unknown[k].vertices if k in unknown else boxes.get(k))
+               for k in scene.objects.info)
+    else:
+        pts = ((k, o.name, o.vertices) for k, o in scene.objects.items())
+    for k, name, v in pts:
+        v = None if v is None else np.asarray(v, dtype=np.float64)
+        if v is not None and v.size and not np.all(np.abs(v) <= MAX_COORDINATE_MM):
+            raise GeometryError(f"{scene.source}: element {name} ({k}) has a vertex beyond "
                                 f"+-{MAX_COORDINATE_MM:g} mm or not finite")
 
 
@@ -144,13 +175,13 @@ MAX_COORDINATE_MM = 1e9
 """Largest vertex coordinate (mm) of a model's elements, 1000 km."""
 
 
-def _site_check(path, step) -> Check | None:
+def _site_check(path, step, f=None) -> Check | None:
     """The site model check of a model without joints: a Check when it has a site's own content
     (a design grade or utilities, as bimadapt.localize reads them), else None (not a site model)."""
     from ..localize.site import GRADE_CLASSES, UTILITY_CLASSES, _by_type, _is_grade, load_site
     from .ifc import open_ifc
 
-    f = open_ifc(path)
+    f = open_ifc(path) if f is None else f
     grades = [e for c in GRADE_CLASSES for e in _by_type(f, c) if _is_grade(e)]
     utilities = [e for c in UTILITY_CLASSES for e in _by_type(f, c)]
     if not grades and not utilities:
