@@ -247,14 +247,14 @@ def _cmd_scan_import(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from . import PlanOptions, load_model, simulate_joint
+    from . import PlanOptions, simulate_joint
+    from .model import load_joint_scene
 
     _check_scan_output(args.output, args.model, args.as_built)
     stages = _Stages(args, "simulate")
-    stages(f"loading {args.model}")
-    scene = load_model(args.model)
-    joint = scene.joint(args.joint) if args.joint else scene.only_joint()
     spec = _sensor(args.sensor)
+    stages(f"loading {args.model}")
+    scene, joint = load_joint_scene(args.model, args.joint, spec)  # the joint's scene only, as adapt loads it
     stages(f"simulating {args.as_built} ({spec.name}, {args.condition}) along {joint.length_mm:g} mm")
     run = simulate_joint(scene, joint, args.as_built, spec, condition=args.condition,
                          seed=args.seed, plan_options=PlanOptions(step_mm=args.step, step_name="--step"))

@@ -170,12 +170,10 @@ def design_layer(scene, joint) -> list:
 # the ops
 # ---------------------------------------------------------------------------------------------
 
-def _scene_joint(model, joint_id):
-    from . import load_model
+def _scene_joint(model, joint_id, spec):
+    from .model import load_joint_scene
 
-    scene = load_model(model)
-    joint = scene.joint(joint_id) if joint_id else scene.only_joint()
-    return scene, joint
+    return load_joint_scene(model, joint_id, spec)  # the joint's scene only, as adapt loads it
 
 
 def joints(model) -> dict:
@@ -188,8 +186,8 @@ def joints(model) -> dict:
     for jid, j in sorted(scene.joints.items(), key=lambda kv: (kv[1].name, kv[0])):
         wps = []
         for role, wid in (("A", j.workpiece_a), ("B", j.workpiece_b)):
-            o = scene.objects.get(wid)
-            wps.append({"id": wid, "name": o.name if o else "", "type": o.type if o else "", "role": role})
+            name, typ = scene.label(wid) if wid in scene.objects else ("", "")  # no tessellation
+            wps.append({"id": wid, "name": name, "type": typ, "role": role})
         rows.append({"id": jid, "name": j.name, "kind": j.kind, "preparation": j.preparation,
                      "work_type": j.fill.work_type, "length_mm": float(j.length_mm),
                      "gap_width_mm": float(j.gap_width_mm), "gap_depth_mm": float(j.gap_depth_mm), "workpieces": wps})
@@ -219,11 +217,11 @@ def preview(model, joint=None, station_mm=None, sensor: str = DEFAULT_SENSOR) ->
     from .decompose.visibility import default_line_of_sight
     from .frames import transform_points
 
-    scene, j = _scene_joint(model, joint)
+    spec = _sensor(sensor)
+    scene, j = _scene_joint(model, joint, spec)
     s = 0.5 * j.length_mm if station_mm is None else float(station_mm)
     if not (math.isfinite(s) and -TOL.length_mm <= s <= j.length_mm + TOL.length_mm):
         raise HostRequestError(f"station_mm: {station_mm} is outside joint {j.id}'s 0..{j.length_mm:g} mm")
-    spec = _sensor(sensor)
     sec = joint_section(scene.objects, j, s)
     sections = []
     for oid in sorted(sec.polylines):
@@ -266,10 +264,11 @@ def simulate(model, joint=None, out=None, sensor=DEFAULT_SENSOR, as_built: str =
     inputs = [model] + ([as_built] if str(as_built).lower().endswith(".json") else [])
     check_output_path(out, inputs, (".npz",), "out")
     check_output_path(truth_path(out), inputs, (), "out (its truth file)")
-    scene, j = _scene_joint(model, joint)
+    spec = _sensor(sensor)
+    scene, j = _scene_joint(model, joint, spec)
     if step_mm is not None and not (math.isfinite(float(step_mm)) and float(step_mm) > 0):
         raise HostRequestError(f"step_mm: expected a positive number, got {step_mm}")
-    run = simulate_joint(scene, j, as_built, _sensor(sensor), condition=condition, seed=int(seed),
+    run = simulate_joint(scene, j, as_built, spec, condition=condition, seed=int(seed),
                          plan_options=PlanOptions(step_mm=None if step_mm is None else float(step_mm)))
     scan_path, truth = run.save(Path(out), str(model))
     return {"scan": str(Path(scan_path).resolve()), "truth": str(Path(truth).resolve()),

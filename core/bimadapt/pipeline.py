@@ -624,7 +624,7 @@ def _adapt_locked(model_path, joint_id, scan_path, out, cell_path, force, create
 
     from . import __version__
     from .atomic import staged_folder
-    from .model import load_model
+    from .model import load_model, sensor_reach_mm
     from .model.cell import default_cell, load_cell
     from .model.validate import check_joint_in_scene
     from .sense.profiler import sensor_from
@@ -647,7 +647,7 @@ def _adapt_locked(model_path, joint_id, scan_path, out, cell_path, force, create
     warnings = tuple(scan_belongs_to(scan, joint, model_path))
     # what the profiler can see while it sees the joint: within its far range of a sensor that is
     # itself within its far range of the joint (plus the camera's baseline); nothing else is tessellated
-    scene = scene.for_joint(joint, reach_mm=2.0 * spec.far_mm + spec.baseline_mm)
+    scene = scene.for_joint(joint, reach_mm=sensor_reach_mm(spec))
     check_joint_in_scene(scene, joint)  # validate's checks, on what the joint's scene holds
     cell = load_cell(cell_path) if cell_path else default_cell()
     options = options_from_cell(options, cell)

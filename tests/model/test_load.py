@@ -177,3 +177,42 @@ def test_the_fast_placement_is_ifcopenshells(building):
     assert len(ps) > 50
     for p in ps:
         np.testing.assert_allclose(axis2placement(p), up.get_axis2placement(p), atol=1e-12)
+
+
+def test_validating_a_building_tessellates_nothing(building, kernel_calls):
+    from bimadapt.model.validate import validate_model
+
+    verdict = validate_model(building[0])
+    assert verdict.passed and verdict.joints == 16, verdict.lines()
+    assert kernel_calls == []
+
+
+def test_validate_names_an_element_placed_beyond_the_coordinate_limit_from_its_box(building, tmp_path, kernel_calls):
+    from bimadapt.model.validate import validate_model
+
+    f = open_ifc(building[0])
+    far = next(e for e in f.by_type("IfcFurniture") if e.Name.startswith("FU0.2"))
+    far.ObjectPlacement.RelativePlacement.Location.Coordinates = (2.0e6, 0.0, 0.0)  # 2,000 km, the model is in m
+    path = tmp_path / "far.ifc"
+    f.write(str(path))
+    verdict = validate_model(path)
+    (check,) = [c for c in verdict.checks if c.name == "bimadapt joints"]
+    assert not check.passed and any(f"element {far.Name} ({far.GlobalId}) has a vertex beyond" in i for i in check.issues)
+    assert kernel_calls == []
+
+
+def test_the_host_api_previews_and_simulates_with_only_the_joints_scene_tessellated(building, kernel_calls, tmp_path):
+    from bimadapt import hostapi
+
+    scene = read_ifc(building[0])
+    j = _window_joint(scene)
+    near = set(scene.near(j, REACH_MM))  # the Gocator 2350's reach, hostapi's default sensor
+    assert len(near) < len(scene.objects)
+    res = hostapi.simulate(str(building[0]), joint=j.id, out=str(tmp_path / "scan.npz"), step_mm=100.0)
+    assert res["profiles"] > 0 and res["points"] > 0
+    tessellated = sum(len(c[0]) for c in kernel_calls)
+    assert tessellated == len(near)
+    kernel_calls.clear()
+    geo = hostapi.preview(str(building[0]), joint=j.id)
+    assert {it["strings"]["Id"] for it in geo["layers"]["Design"]} == near
+    assert sum(len(c[0]) for c in kernel_calls) == len(near)

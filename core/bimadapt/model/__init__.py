@@ -42,3 +42,19 @@ def load_model(path, joint_ids=None) -> Scene:
     from .usd import read_usd
 
     return cached_load(path, None, "usd", lambda: read_usd(path))
+
+
+def sensor_reach_mm(spec) -> float:
+    """How far from a joint (mm) an element can matter to a profiler ``spec`` scanning it: twice its
+    far range plus its camera baseline (the sensor sees the joint from within its far range and sees
+    nothing beyond its far range; the camera sits a baseline off the emitter). docs/loading.md."""
+    return 2.0 * float(spec.far_mm) + float(spec.baseline_mm)
+
+
+def load_joint_scene(path, joint_id, spec):
+    """(scene, joint) of one joint as a sensor ``spec`` sees it: only that joint's metadata read (all
+    joints' when ``joint_id`` is None: the model's only joint), and only its workpieces and the
+    elements within ``sensor_reach_mm(spec)`` of it tessellated (Scene.for_joint)."""
+    scene = load_model(path, joint_ids=[joint_id] if joint_id else None)
+    joint = scene.joint(joint_id) if joint_id else scene.only_joint()
+    return scene.for_joint(joint, sensor_reach_mm(spec)), joint
