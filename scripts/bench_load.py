@@ -15,10 +15,13 @@ is the whole cost of the step including the file's parsing, and its peak memory 
   designed joints.
 
 Printed per step: wall time inside the process (step only), CPU time of the process (step only),
-the process's wall time from start to exit (interpreter start and imports included), and peak RSS.
+the process's wall time from start to exit (interpreter start and imports included), and its peak RSS
+(VmHWM).
 The machine's load inflates wall times; CPU time is the fairer figure on a shared machine.
 
-    .venv/bin/python scripts/bench_load.py [--bays 200] [--cache out/bench_load] [--steps validate,joints,adapt-load,discover]
+    .venv/bin/python scripts/bench_load.py [--bays 200[,900]] [--cache out/bench_load] [--steps validate,joints,adapt-load,discover]
+
+``--bays 200,900`` also builds and measures a building of about 100 MB with its joints (45,000 elements).
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STEPS = ("validate", "joints", "adapt-load", "discover")
 
 CHILD = r'''
-import json, resource, sys, time, io, contextlib
+import json, sys, time, io, contextlib
 sys.path.insert(0, {helpers!r})
 step, model, bare, joint_id = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
 w0, c0 = time.perf_counter(), time.process_time()
@@ -65,7 +68,8 @@ elif step == "discover":
     extra = {{"proposed": len(props), "dropped": len(review),
               "found": sorted([sorted((p.element_a, p.element_b)) + [round(p.length_mm, 1)] for p in props])}}
 wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+# peak RSS of this process alone (VmHWM: ru_maxrss would carry the forking parent's across exec)
+peak = next(int(l.split()[1]) for l in open("/proc/self/status") if l.startswith("VmHWM:")) / 1024.0
 print(json.dumps(dict(step=step, wall_s=wall, cpu_s=cpu, peak_rss_mb=peak, **extra)))
 '''
 
@@ -114,7 +118,8 @@ def _run(step, model, bare, joint_id) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bays", type=int, default=200)
+    ap.add_argument("--bays", default="200", help="bays of the large building(s), comma-separated (1 bay is always run): "
+                    "200 is about 10,000 elements (22.8 MB with its joints), 900 about 100 MB")
     ap.add_argument("--cache", default=str(ROOT / "out" / "bench_load"))
     ap.add_argument("--steps", default=",".join(STEPS))
     ap.add_argument("--small-only", action="store_true")
@@ -123,7 +128,8 @@ def main(argv=None) -> int:
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
     ok = True
-    for bays in (1,) if args.small_only else (1, args.bays):
+    sizes = [1] + ([] if args.small_only else [int(b) for b in str(args.bays).split(",") if b and int(b) != 1])
+    for bays in sizes:
         t0 = time.perf_counter()
         model, bare, truth = _prepare(cache, bays)
         import ifcopenshell
