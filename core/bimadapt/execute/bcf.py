@@ -54,10 +54,10 @@ is beyond the construction tolerances (a quality verdict); `bimadapt batch` merg
 - GUIDs derive from the model's name and the joint's id, dates from `created`, and the archive's entry times
   are fixed: the same inputs give the same bytes (the batch's jobs are byte-reproducible).
 
-The tests open the file with the library's reader; with `BIMADAPT_BCF_XSD` set to a folder holding the BCF 2.1
+The tests open the file with the library's reader and validate every part of the archive against the BCF 2.1
 XSDs (`markup.xsd`, `visinfo.xsd`, `project.xsd`, `version.xsd` from buildingSMART's BCF-XML repository,
-branch `release_2_1`, folder `Schemas`), every part of the archive is also validated against them
-(`tests/execute/test_bcf.py`; no package ships the XSDs, so the repository does not either).
+branch `release_2_1`, folder `Schemas`) with `xmlschema` (`tests/execute/test_bcf.py`). No package ships the
+XSDs: they are vendored unmodified, with their attribution and licence (CC BY-ND 4.0), in `tests/data/bcf21/`.
 """
 """The BCF section of docs/writeback.md (execute.writeback.writeback_markdown appends it)."""
 
