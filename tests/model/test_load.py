@@ -216,3 +216,27 @@ def test_the_host_api_previews_and_simulates_with_only_the_joints_scene_tessella
     geo = hostapi.preview(str(building[0]), joint=j.id)
     assert {it["strings"]["Id"] for it in geo["layers"]["Design"]} == near
     assert sum(len(c[0]) for c in kernel_calls) == len(near)
+
+
+def test_a_models_element_boxes_are_cached_by_its_content_and_read_back_on_the_next_load(building, tmp_path, monkeypatch):
+    import bimadapt.model.bounds as bounds
+
+    monkeypatch.setenv("BIMADAPT_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(ifc, "BOXES_CACHED_FROM", 1)
+    calls = []
+    real = bounds.element_box
+    monkeypatch.setattr(bounds, "element_box", lambda e, p=None: calls.append(e.GlobalId) or real(e, p))
+    first = read_ifc(building[0])
+    boxes = {k: first.objects.bounds.get(k) for k in first.objects}
+    assert len(calls) == len(first.objects) and len(list((tmp_path / "cache" / "boxes").iterdir())) == 1
+    calls.clear()
+    again = read_ifc(building[0])
+    assert {k: again.objects.bounds.get(k) is None for k in again.objects} == {k: v is None for k, v in boxes.items()}
+    for k, b in boxes.items():
+        if b is not None:
+            np.testing.assert_array_equal(again.objects.bounds.get(k), b)
+    assert calls == []  # read back, not estimated
+    moved = tmp_path / "moved.ifc"  # another content: its own entry
+    moved.write_bytes(building[0].read_bytes().replace(b"FILE_NAME(", b"FILE_NAME( ", 1))
+    read_ifc(moved).objects.bounds.get(next(iter(boxes)))
+    assert len(calls) == len(boxes) and len(list((tmp_path / "cache" / "boxes").iterdir())) == 2

@@ -29,7 +29,6 @@ import ast
 import contextlib
 import hashlib
 import marshal
-import os
 import sys
 import threading
 from pathlib import Path
@@ -40,11 +39,9 @@ _LOCK = threading.Lock()  # the executor's module is patched while it runs: one 
 
 def cache_dir() -> Path:
     """The folder the compiled rules are kept in (see the module docstring)."""
-    root = os.environ.get("BIMADAPT_CACHE_DIR")
-    if not root:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        root = str(Path(xdg) / "bimadapt") if xdg else str(Path.home() / ".cache" / "bimadapt")
-    return Path(root) / "express"
+    from ..cache import cache_dir as folder
+
+    return folder("express")
 
 
 def _rules_source(schema_identifier: str) -> Path:
@@ -86,12 +83,12 @@ def rules_code(schema_identifier: str):
             code = None  # a damaged cache file: compiled again below
     if code is None:
         code = compile_rules(schema_identifier, source)
-        try:
-            from ..atomic import write_bytes
+        from ..atomic import write_bytes
+        from ..errors import OutputError
 
-            path.parent.mkdir(parents=True, exist_ok=True)
+        try:
             write_bytes(path, marshal.dumps(code))
-        except OSError:
+        except (OSError, OutputError):
             path = None  # not writable: kept in memory only
     _MEMO[name] = code
     return code, path

@@ -384,7 +384,8 @@ def read_ifc(path, options: LoadOptions | None = None, joint_ids=None, ifc_file=
     for e in read:
         joints[e.GlobalId] = _read_joint(f, path, e, info, mm, deg)
     fine = {w for j in joints.values() for w in (j.workpiece_a, j.workpiece_b)}
-    objects = LazyObjects(info, _Bounds(geometric, mm), _IfcGeometry(f, path, mm, opt), fine)
+    objects = LazyObjects(info, _Bounds(geometric, mm, path if ifc_file is None else None), _IfcGeometry(f, path, mm, opt),
+                          fine)
     return Scene(source=str(path), format="ifc", objects=objects, joints=joints, unit_to_mm=mm, schema=f.schema)
 
 
@@ -406,22 +407,71 @@ def _placement_memo(p, memo: dict) -> np.ndarray:
     return memo[k]
 
 
-class _Bounds(dict):
-    """{GlobalId: (2, 3) mm world box or None} of the elements, estimated (bounds.element_box) on first use."""
+BOXES_VERSION = 1  # of bounds.element_box's results: a change to it must change this (the cache's key)
+BOXES_CACHED_FROM = 1000  # elements: a smaller model's boxes take well under a second, they are not cached
 
-    def __init__(self, elements, mm):
+
+class _Bounds(dict):
+    """{GlobalId: (2, 3) mm world box or None} of the elements, estimated (bounds.element_box) on first use.
+
+    The boxes of a model file are kept in the cache folder (bimadapt.cache, ``boxes/``), keyed by the
+    file's SHA-256: the next load of the same file (adapt of its next joint) reads them instead of
+    estimating every element's again (3 s of a 10,000-element building's 5 s); a model with fewer than
+    BOXES_CACHED_FROM elements is not cached. path: the file the elements were read from (None: no cache)."""
+
+    def __init__(self, elements, mm, path=None):
         super().__init__()
-        self._elements, self._mm, self._done = elements, mm, False
+        self._elements, self._mm, self._path, self._done = elements, mm, path, False
+
+    def _cache_file(self):
+        from ..cache import cache_dir, file_digest
+
+        try:
+            return cache_dir("boxes") / f"{file_digest(self._path)[:32]}-v{BOXES_VERSION}.npz"
+        except OSError:
+            return None
 
     def _fill(self):
-        if not self._done:
-            from .bounds import element_box
+        if self._done:
+            return
+        self._done = True
+        from .bounds import element_box
 
-            memo: dict = {}
-            for e in self._elements:
+        use_cache = self._path is not None and len(self._elements) >= BOXES_CACHED_FROM
+        cached, where = {}, self._cache_file() if use_cache else None
+        if where is not None and where.is_file():
+            try:
+                with np.load(where, allow_pickle=False) as z:
+                    cached = dict(zip(z["ids"].tolist(), z["boxes"]))
+            except (OSError, ValueError, KeyError):
+                cached = {}  # damaged: estimated again
+        memo: dict = {}
+        missing = 0
+        for e in self._elements:
+            g = e.GlobalId
+            if g in cached:
+                box = cached[g]
+                box = None if np.isnan(box).any() else np.array(box, dtype=np.float64)
+            else:
+                missing += 1
                 box = element_box(e, _placement_memo(e.ObjectPlacement, memo))
-                dict.__setitem__(self, e.GlobalId, None if box is None else box * self._mm)
-            self._done = True
+                box = None if box is None else box * self._mm
+            dict.__setitem__(self, g, box)
+        if where is not None and missing:
+            ids = list(dict.keys(self))
+            boxes = np.array([np.full((2, 3), np.nan) if dict.__getitem__(self, k) is None else dict.__getitem__(self, k)
+                              for k in ids], dtype=np.float64).reshape(-1, 2, 3)
+            import io
+
+            from ..atomic import write_bytes
+            from ..errors import OutputError
+
+            buf = io.BytesIO()
+            np.savez(buf, ids=np.array(ids, dtype=str), boxes=boxes)
+            try:
+                write_bytes(where, buf.getvalue())
+            except (OSError, OutputError):
+                pass  # not writable: estimated again next time
 
     def get(self, key, default=None):
         self._fill()
