@@ -282,14 +282,27 @@ class LoadOptions:
     include: tuple[str, ...] = ()
 
 
+def _ids_of(f, classes) -> set:
+    """Step ids of the instances of ``classes`` (and their subclasses; a class the schema lacks has none):
+    one by_type per class instead of an is_a per element and class."""
+    out = set()
+    for c in classes:
+        try:
+            out.update(e.id() for e in f.by_type(c))
+        except RuntimeError:  # not in this schema (IfcSpatialElement in IFC2X3)
+            pass
+    return out
+
+
 def _body_elements(f, exclude, include=()) -> list:
     """IfcElements with a Body representation, not of an ``exclude`` class (unless in ``include``)."""
+    skip = _ids_of(f, exclude) - _ids_of(f, include)
     out = []
     for e in f.by_type("IfcElement"):
+        if e.id() in skip:
+            continue
         rep = e.Representation
         if rep is None or not any(r.RepresentationIdentifier in ("Body", None) for r in rep.Representations):
-            continue
-        if any(e.is_a(c) for c in exclude) and not any(e.is_a(c) for c in include):
             continue
         out.append(e)
     return out
@@ -376,9 +389,9 @@ def read_ifc(path, options: LoadOptions | None = None, joint_ids=None, ifc_file=
         read = joints_el
     named = {w.GlobalId for e in read for r in getattr(e, "IsConnectionRealization", None) or ()
              if r.is_a("IfcRelConnectsWithRealizingElements") for w in (r.RelatingElement, r.RelatedElement)}
+    never = _ids_of(f, opt.never_loaded) - _ids_of(f, opt.include)
     geometric = [e for e in _body_elements(f, _GEOMETRY_SKIP) if e.GlobalId not in joint_ids_all
-                 and (e.GlobalId in named or not any(e.is_a(c) for c in opt.never_loaded)
-                      or any(e.is_a(c) for c in opt.include))]
+                 and (e.id() not in never or e.GlobalId in named)]
     info = {e.GlobalId: (e.Name or e.GlobalId, e.is_a()) for e in geometric}
     joints = {}
     for e in read:

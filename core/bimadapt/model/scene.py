@@ -331,9 +331,11 @@ class Scene:
         box = _box_of(joint)
         lo, hi = box[0] - reach_mm, box[1] + reach_mm
         if isinstance(self.objects, LazyObjects):
-            boxes = self.objects.bounds
-            ids = [k for k in self.objects.info if boxes.get(k) is None
-                   or (np.all(boxes[k][0] <= hi) and np.all(boxes[k][1] >= lo))]
+            keys = list(self.objects.info)
+            got = [self.objects.bounds.get(k) for k in keys]
+            B = np.array([np.full((2, 3), np.nan) if b is None else b for b in got], dtype=np.float64).reshape(-1, 2, 3)
+            inside = np.all(B[:, 0] <= hi, axis=1) & np.all(B[:, 1] >= lo, axis=1)
+            ids = [k for k, b, ok in zip(keys, got, inside) if b is None or ok]  # no box: kept
         else:
             ids = [k for k, o in self.objects.items() if np.all(o.bounds[0] <= hi) and np.all(o.bounds[1] >= lo)]
         wp = [joint.workpiece_a, joint.workpiece_b]
