@@ -54,7 +54,7 @@ elif step == "joints":
     extra = {{"exit": rc, "joints": len(json.loads(buf.getvalue())["joints"])}}
 elif step == "adapt-load":
     from bimadapt.model import load_model
-    from bimadapt.sense.profiler import GOCATOR_2350 as s
+    from bimadapt.hardware.profiler import GOCATOR_2350 as s
     scene = load_model(model, joint_ids=[joint_id])  # as adapt --joint ID does
     j = scene.joint(joint_id)
     focused = scene.for_joint(j, 2 * s.far_mm + s.baseline_mm)
