@@ -39,7 +39,7 @@ _LOCK = threading.Lock()  # the executor's module is patched while it runs: one 
 
 def cache_dir() -> Path:
     """The folder the compiled rules are kept in (see the module docstring)."""
-    from ..cache import cache_dir as folder
+    from ..disk_cache import cache_dir as folder
 
     return folder("express")
 

@@ -427,7 +427,7 @@ BOXES_CACHED_FROM = 1000  # elements: a smaller model's boxes take well under a 
 class _Bounds(dict):
     """{GlobalId: (2, 3) mm world box or None} of the elements, estimated (bounds.element_box) on first use.
 
-    The boxes of a model file are kept in the cache folder (bimadapt.cache, ``boxes/``), keyed by the
+    The boxes of a model file are kept in the cache folder (bimadapt.disk_cache, ``boxes/``), keyed by the
     file's SHA-256: the next load of the same file (adapt of its next joint) reads them instead of
     estimating every element's again (3 s of a 10,000-element building's 5 s); a model with fewer than
     BOXES_CACHED_FROM elements is not cached. path: the file the elements were read from (None: no cache)."""
@@ -437,7 +437,7 @@ class _Bounds(dict):
         self._elements, self._mm, self._path, self._done = elements, mm, path, False
 
     def _cache_file(self):
-        from ..cache import cache_dir, file_digest
+        from ..disk_cache import cache_dir, file_digest
 
         try:
             return cache_dir("boxes") / f"{file_digest(self._path)[:32]}-v{BOXES_VERSION}.npz"
