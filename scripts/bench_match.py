@@ -251,7 +251,7 @@ def _stage_times(run, joint, spec, repeat):
 
     root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
     scene = load_model(os.path.join(root, "ifc_samples", "specimen_butt_joint.ifc"))
-    views = ExpectedViews(scene, joint, spec, PerceptionOptions())
+    views = ExpectedViews(scene, joint, spec)
     T0 = run.sim.scan.poses[0]
     c = designed_corners_in_scan_plane(joint, T0)
     a, b = joint.workpiece_a, joint.workpiece_b

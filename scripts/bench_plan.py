@@ -141,7 +141,7 @@ def pipeline_times(root, repeat: int) -> list[dict]:
         scene, joint, spec, run = bench._simulate(case)
         design = bench._design_scene(case, scene, run.asbuilt)
         scan, opts = run.sim.scan, PL.PerceptionOptions()
-        views = PL.ExpectedViews(design, joint, spec, opts)
+        views = PL.ExpectedViews(design, joint, spec, opts.reuse_mm, opts.reuse_deg)
         matcher = PL._Matcher("default", joint, spec, PL._association_options(opts, spec))
         prepared, jobs = {}, []
         for i in range(scan.n_profiles):  # the loop of pipeline.perceive, untimed parts once

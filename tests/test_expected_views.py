@@ -1,4 +1,4 @@
-"""The expected views shared along a uniform joint (pipeline.ExpectedViews) against a ray cast from
+"""The expected views shared along a uniform joint (decompose.expected.ExpectedViews) against a ray cast from
 each pose, on seeded random off-design paths; and the fit carried back into the profile's plane."""
 
 import numpy as np
@@ -7,7 +7,7 @@ import pytest
 from bimadapt import load_model
 from bimadapt.decompose.section import _segments_distance
 from bimadapt.match.types import FitResult, Pose2D
-from bimadapt.pipeline import ExpectedView, ExpectedViews, PerceptionOptions
+from bimadapt.decompose.expected import ExpectedView, ExpectedViews
 from bimadapt.sense.field import rigid_about
 from bimadapt.sense.plan import PlanOptions, collection_plan
 from bimadapt.sense.profiler import preset
@@ -23,7 +23,7 @@ def test_a_shared_view_has_the_edges_of_the_pose_own_ray_cast(model, root, rng):
     joint = scene.only_joint()
     spec = preset("gocator2350")
     plan = collection_plan(joint, spec, PlanOptions(step_mm=1.0))
-    views = ExpectedViews(scene, joint, spec, PerceptionOptions())
+    views = ExpectedViews(scene, joint, spec)
     shared = 0
     for _ in range(1):  # a random rigid path error (mm, deg rotation vector) about the middle
         err = np.concatenate([rng.uniform(-2, 2, 3), rng.uniform(-1.5, 1.5, 3)])

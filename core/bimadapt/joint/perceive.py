@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..decompose.expected import station_of  # noqa: F401 (its home is the expected views)
 from ..match.types import apply_poses
 from ..model.scene import Joint
 from .profile import ProfileGeometry, profile_geometry
@@ -104,12 +105,6 @@ class PerceivedJoint:
 
     def flag_names(self, i: int) -> list[str]:
         return [n for f, n in FLAG_NAMES.items() if self.flags[i] & f]
-
-
-def station_of(joint: Joint, T_world_sensor) -> float:
-    """Station (mm) of a scan plane along the designed joint: where the emitter projects on its axis."""
-    T = np.asarray(T_world_sensor)
-    return float((T[:3, 3] - joint.T_world_joint[:3, 3]) @ joint.direction)
 
 
 def designed_corners_in_scan_plane(joint: Joint, T_world_sensor) -> np.ndarray:
