@@ -7,31 +7,9 @@ does not meet at grazing incidence (the profiler returns nothing from those), dr
 gate that shrinks from ``gate_mm`` towards ``gate_sigmas`` * sigma, and solves the normal equations
 for a small rotation about the model's centre and a translation.
 
-Edge bracketing (``silhouettes``): a flat face slides along itself, so the lateral position of a
-workpiece rests on where its returns stop. The object's points, in bearing order, form runs of
-returns, broken by holes (rays that returned nothing) and by two or more stray points (other
-objects' hits, unexplained points, its own points outside the gate; a single one is a range
-outlier, e.g. a 3-sigma excursion of a 3 mm scanner flagged unexpected, not a hole). At each end of
-a run, with beam step d:
-- the return boundary (the end of a returning face nearest in bearing) lies between the last return
-  and the next ray, [last, last + d];
-- at the outer ends, the occupancy boundary (the extreme vertex of all its edges, e.g. the foot of a
-  grazing wall) lies between the ray before the next foreign hit and that hit, [next - d, next];
-- when both are the same vertex (within TOL.ray_mm: the visibility cut leaves slivers of grazing
-  walls) and the next hit is adjacent, it lies in [last, next].
-Each is a uniform quantisation: the vertex is held to the bracket's mid ray with variance
-(range x bracket width)^2 / 12. Range noise widens the return boundary: a last return more than
-``edge_behind_sigmas`` behind its face may be a return of a surface beyond the edge that the model
-lacks (the wall below it, turned into view by the as-built) passing for the face within the gate;
-the bracket then reaches inside the last return by the bearing span of such returns,
-gate_sigmas * sigma * sin(incidence) across the beam (``_inner_extension``). An end where the
-profile stops is left out, one whose next hit lies in front of the bracketed vertex (an occluder or
-its shadow) too, unless that hit lies several empty rays away, is explained by another object's
-expected edges (``blockers``) and those edges do not cross the first empty ray in front of the vertex:
-that ray returned nothing, so it reached the vertex's depth unobstructed (a tee's plate edge beside
-the web, whose top is 100 mm nearer; ``_occluded``), and with ``focus`` points (the joint's corners) every end farther than
-``focus_radius_mm`` from them (a far edge that is not as designed). Points past the end of a face
-are returns for the brackets but pull on nothing: the model has no face there.
+Edge bracketing (``silhouettes``): the lateral position of a flat face rests on where its returns
+stop; the bracket terms at the ends of its runs of returns, and when a nearer hit occludes an end,
+are the kernels of ``brackets``.
 
 Covariance: inv(H_points / s^2 + H_brackets + prior), s^2 = max(sigma^2, RSS / (n - 3)), over the
 local (dx, dz, dtheta) and mapped to the pose's (x mm, z mm, theta deg). The whole loop is one
@@ -46,16 +24,31 @@ import numpy as np
 
 from ..tolerance import TOL
 from ._jit import njit
+from .brackets import bracket_terms
 from .options import RefineOptions
 from .types import FitResult, Pose2D, check_points, model_segments, no_fit
 
 DEGENERATE = "pose not determined by the points (degenerate geometry)"
 """The message of a fit whose points leave a direction of the pose undetermined (a flat face only)."""
 
-_SAME_VERTEX_MM = TOL.ray_mm
-"""Occupancy and return boundaries closer than this are one vertex (a visibility cut can leave a
-sliver of a grazing wall, a few 1e-4 mm long, at the edge)."""
-
+# The refinement kernel's parameter vector fp (N_PARAMS,), one named slot each: per call (model
+# centre, start pose, beam step, model radius; refine_arrays) and per options (static_params).
+FP_CM_X, FP_CM_Z = 0, 1  # the model's box centre (mm), the rotation centre
+FP_X0, FP_Z0, FP_TH0 = 2, 3, 4  # the start pose (mm, mm, rad)
+FP_SIGMA2 = 5  # sensor sigma^2 (mm^2)
+FP_GATE0, FP_GATE_SHRINK, FP_GATE_FLOOR = 6, 7, 8  # the inlier gate: start (mm), factor, floor (mm)
+FP_MAX_ITERATIONS, FP_STEP_TOL = 9, 10  # iteration cap; convergence step (mm, deg)
+FP_COS_MAX_INCIDENCE = 11  # cos of the grazing limit (0: none)
+FP_BRACKETS = 12  # 1: edge brackets on (RefineOptions.silhouettes)
+FP_BEAM_STEP = 13  # the profile's bearing step (rad)
+FP_HOLE_STEPS, FP_OCCLUSION_MM = 14, 15  # a run breaks past this many steps; occluder margin (mm)
+FP_LAMBDA = 16  # damping
+FP_MIN_INLIERS = 17
+FP_RV_MAX = 18  # the model's radius about its centre (mm): scales a rotation step
+FP_FLOOR_SD = 19  # a bracket's smallest sigma (mm)
+FP_FOCUS_RADIUS = 20  # brackets act on face ends within this of the focus points (mm)
+FP_EDGE_BEHIND_SIGMAS = 21  # a last return this many sigmas behind its face widens its bracket
+N_PARAMS = 22
 
 
 @njit
@@ -151,351 +144,18 @@ def _normal_equations(px, pz, segs, cx, cz, gate, cos_max_inc, beyond_free=False
     return H, g, rss, n_in, lab
 
 
-
-
-@njit
-def _bracket_term(Hs, gs, vx, vz, b0, b1, cx, cz, floor_sd):
-    """Add the uniform bracket [b0, b1] (bearings, rad) on vertex (vx, vz) to Hs (3, 3), gs (3,)."""
-    mid = 0.5 * (b0 + b1)
-    nx_ = math.cos(mid)
-    nz_ = -math.sin(mid)
-    r = nx_ * vx + nz_ * vz
-    sd = math.sqrt(vx * vx + vz * vz) * abs(b1 - b0) / math.sqrt(12.0)
-    if sd < floor_sd:
-        sd = floor_sd
-    w = 1.0 / (sd * sd)
-    j0 = nx_
-    j1 = nz_
-    j2 = nx_ * (-(vz - cz)) + nz_ * (vx - cx)
-    J = (j0, j1, j2)
-    for a in range(3):
-        gs[a] += J[a] * r * w
-        for b in range(3):
-            Hs[a, b] += J[a] * J[b] * w
-
-
-@njit
-def _behind_face(psegs, j, qx, qz):
-    """Distance (mm) of point (qx, qz) behind the line of segment j as the sensor at the origin sees
-    it (negative in front)."""
-    ax, az = psegs[j, 0], psegs[j, 1]
-    vx, vz = psegs[j, 2] - ax, psegs[j, 3] - az
-    L = math.sqrt(vx * vx + vz * vz)
-    if L <= 0.0:
-        return 0.0
-    s_pt = (vx * (qz - az) - vz * (qx - ax)) / L
-    s_or = vx * (0.0 - az) - vz * (0.0 - ax)
-    return -s_pt if s_or > 0.0 else s_pt
-
-
-@njit
-def _inner_extension(psegs, j, vx, vz, band):
-    """Bearing span (rad) by which a return boundary at vertex (vx, vz) of segment j extends inside
-    its last return: a return within ``band`` (the inlier gate) of the face, past its end (on a
-    surface the model lacks, e.g. the wall below an edge that the as-built turns into view), passes
-    for the face; it lies within band * sin(incidence) of the vertex across the beam. Negligible for
-    a triangulation profiler (sigma 0.02 mm); for a 3 mm scanner a few degrees off its axis it is
-    near a beam step."""
-    ux = psegs[j, 2] - psegs[j, 0]
-    uz = psegs[j, 3] - psegs[j, 1]
-    L = math.sqrt(ux * ux + uz * uz)
-    rv = math.sqrt(vx * vx + vz * vz)
-    if L <= 0.0 or rv <= 0.0:
-        return 0.0
-    sin_inc = abs(ux * vx + uz * vz) / (L * rv)
-    return band * sin_inc / rv
-
-
-@njit
-def _next_beyond(idx, side, lab, bp, obo, oro):
-    """Bearing and range of the nearest hit beyond return ``idx`` (bp sorted) on ``side``: another
-    object's point (range >= 0) or this object's own next point (outside the gate, or its next
-    return past a hole; range -2). (+-1e300, -1)
-    when the profile ends there."""
-    last = bp[idx]
-    nxt = 1e300 if side > 0 else -1e300
-    nr = -1.0
-    k = np.searchsorted(obo, last)
-    if side > 0:
-        while k < obo.shape[0] and obo[k] <= last:
-            k += 1
-        if k < obo.shape[0]:
-            nxt = obo[k]
-            nr = oro[k]
-        i = idx + 1
-        while i < bp.shape[0] and bp[i] < nxt:
-            if bp[i] > last:  # the object's own next point (outside the gate, or past a hole)
-                nxt = bp[i]
-                nr = -2.0
-                break
-            i += 1
-    else:
-        k -= 1
-        while k >= 0 and obo[k] >= last:
-            k -= 1
-        if k >= 0:
-            nxt = obo[k]
-            nr = oro[k]
-        i = idx - 1
-        while i >= 0 and bp[i] > nxt:
-            if bp[i] < last:
-                nxt = bp[i]
-                nr = -2.0
-                break
-            i -= 1
-    return nxt, nr
-
-
-@njit
-def _returning(psegs, cos_max_inc):
-    """(m,) bool: the segments the beam meets at less than grazing incidence (at their midpoints)."""
-    m = psegs.shape[0]
-    out = np.zeros(m, dtype=np.bool_)
-    for j in range(m):
-        ax, az, bx, bz = psegs[j, 0], psegs[j, 1], psegs[j, 2], psegs[j, 3]
-        mx = 0.5 * (ax + bx)
-        mz = 0.5 * (az + bz)
-        vx = bx - ax
-        vz = bz - az
-        qn = math.sqrt(mx * mx + mz * mz) * math.sqrt(vx * vx + vz * vz)
-        out[j] = cos_max_inc <= 0.0 or (qn > 0.0 and abs(-vz * mx + vx * mz) >= cos_max_inc * qn)
-    return out
-
-
-@njit
-def _boundary_vertex(psegs, ret, side, beta, tol):
-    """The end vertex of a returning face nearest in bearing to ``beta`` where that face stops on
-    ``side`` (its other end lies on the other side and no returning face continues from it).
-    Returns (found, x, z, segment index)."""
-    m = psegs.shape[0]
-    best = 1e300
-    bj = -1
-    bx_ = 0.0
-    bz_ = 0.0
-    found = False
-    for j in range(m):
-        if not ret[j]:
-            continue
-        for e in range(2):
-            px_ = psegs[j, 2 * e]
-            pz_ = psegs[j, 2 * e + 1]
-            qx_ = psegs[j, 2 - 2 * e]
-            qz_ = psegs[j, 3 - 2 * e]
-            bp_ = math.atan2(px_, pz_)
-            if side * (bp_ - math.atan2(qx_, qz_)) <= 0.0:
-                continue
-            shared = False
-            for jj in range(m):
-                if jj == j or not ret[jj]:
-                    continue
-                for ee in range(2):
-                    if abs(psegs[jj, 2 * ee] - px_) < tol and abs(psegs[jj, 2 * ee + 1] - pz_) < tol:
-                        shared = True
-            if shared:
-                continue
-            d = abs(bp_ - beta)
-            if d < best:
-                best = d
-                bx_ = px_
-                bz_ = pz_
-                bj = j
-                found = True
-    return found, bx_, bz_, bj
-
-
-@njit
-def _ray_blocked(bsegs, beta, rng):
-    """True when the ray at bearing ``beta`` (rad) meets a segment of ``bsegs`` (k, 4), mm, nearer
-    than ``rng`` mm."""
-    dx = math.sin(beta)
-    dz = math.cos(beta)
-    for j in range(bsegs.shape[0]):
-        ax, az = bsegs[j, 0], bsegs[j, 1]
-        vx, vz = bsegs[j, 2] - ax, bsegs[j, 3] - az
-        den = dx * vz - dz * vx
-        if abs(den) < 1e-15:
-            continue  # parallel to the ray
-        t = (ax * vz - az * vx) / den  # range along the ray
-        u = (ax * dz - az * dx) / den  # position along the segment
-        if 0.0 <= u <= 1.0 and 0.0 < t < rng:
-            return True
-    return False
-
-
-@njit
-def _explained(bsegs, qx, qz, tol):
-    """True when point (qx, qz) lies within ``tol`` mm of a segment of ``bsegs`` (k, 4)."""
-    for j in range(bsegs.shape[0]):
-        ax, az = bsegs[j, 0], bsegs[j, 1]
-        vx, vz = bsegs[j, 2] - ax, bsegs[j, 3] - az
-        L2 = vx * vx + vz * vz
-        if L2 <= 0.0:
-            continue
-        u = ((qx - ax) * vx + (qz - az) * vz) / L2
-        u = min(max(u, 0.0), 1.0)
-        if (qx - ax - u * vx) ** 2 + (qz - az - u * vz) ** 2 <= tol * tol:
-            return True
-    return False
-
-
-@njit
-def _occluded(bsegs, last, side, step, nxt, nr, orng, tol):
-    """Whether a next hit (bearing ``nxt`` rad, range ``nr`` mm) nearer than the bracketed vertex
-    (range ``orng``) occludes the end at return ``last`` (bearing, rad) on ``side``.
-
-    On the adjacent ray (within 1.5 beam steps), or when it is not a return of a modelled object
-    (``bsegs`` (k, 4), posed, within ``tol`` of none of them: an unexpected occluder whose silent
-    grazing faces are unknown), it does. Otherwise the first ray past the end, last + side * step,
-    returned nothing: it met no face at less than grazing incidence. It was blocked before the
-    vertex's depth only if the other objects' expected geometry crosses it nearer than the vertex;
-    if not, it reached the vertex's depth unobstructed and the end is the object's own edge.
-    """
-    if abs(nxt - last) <= 1.5 * step or bsegs.shape[0] == 0:
-        return True
-    nx_ = nr * math.sin(nxt)
-    nz_ = nr * math.cos(nxt)
-    if not _explained(bsegs, nx_, nz_, tol):
-        return True
-    return _ray_blocked(bsegs, last + side * step, orng - tol)
-
-
-@njit
-def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_steps, occl, gate, floor_sd, pfocus,
-              focus_r, band, px, pz, behind, bsegs):
-    """Bracket terms at every end of the object's runs of returns (see the module docstring).
-
-    bp : (n,) bearings of the object's points, sorted; a run breaks where consecutive inliers are more
-    than ``hole_steps`` beam steps apart, or two or more stray points lie between them (other
-    objects' hits, unexplained points, its own points outside the gate; a single one is a range
-    outlier, not a hole in the face). An inner run end only constrains a face end within
-    max(2 gate, 5 steps) of it.
-    bsegs : (k, 4) the other objects' expected visible edges, posed (mm), or (0, 4): a nearer next hit
-    that they explain, several empty rays beyond the end, does not occlude when the first empty ray
-    meets none of them before the bracketed vertex (see ``_occluded``).
-    """
-    n = bp.shape[0]
-    if step <= 0.0:
-        return 0
-    ret = _returning(psegs, cos_max_inc)
-    # run ends: (index, side)
-    ends_i = np.empty(2 * n + 2, dtype=np.int64)
-    ends_s = np.empty(2 * n + 2, dtype=np.int64)
-    ne = 0
-    prev = -1
-    cnt = 0
-    kp = 0
-    for i in range(n):
-        if lab[i] < 0 and lab[i] != -3:
-            continue
-        cnt += 1
-        if prev < 0:
-            ends_i[ne] = i
-            ends_s[ne] = -1
-            ne += 1
-        else:
-            brk = bp[i] - bp[prev] > hole_steps * step
-            if not brk:
-                # stray points between two returns: own points outside the gate and other hits
-                # (another object's, or points no object explains). One alone is noise (a range
-                # outlier flagged unexpected); two or more are a stretch where the face is not seen
-                stray = i - prev - 1
-                while kp < obo.shape[0] and obo[kp] <= bp[prev]:
-                    kp += 1  # bp and obo are sorted: one pointer for the whole pass
-                k = kp
-                while k < obo.shape[0] and obo[k] < bp[i] and stray < 2:
-                    stray += 1
-                    k += 1
-                brk = stray >= 2
-            if brk:
-                ends_i[ne] = prev
-                ends_s[ne] = 1
-                ends_i[ne + 1] = i
-                ends_s[ne + 1] = -1
-                ne += 2
-        prev = i
-    if cnt < 3:
-        return 0
-    ends_i[ne] = prev
-    ends_s[ne] = 1
-    ne += 1
-    m = psegs.shape[0]
-    added = 0
-    for e in range(ne):
-        idx = ends_i[e]
-        side = ends_s[e]
-        outer = e == 0 or e == ne - 1
-        last = bp[idx]
-        nxt, nr = _next_beyond(idx, side, lab, bp, obo, oro)
-        if abs(nxt) > 1e299:
-            continue  # the profile ends here: nothing known beyond
-        gap = abs(nxt - last)
-        found, rvx, rvz, jv = _boundary_vertex(psegs, ret, side, last, 1e-9)
-        if not found:
-            continue
-        # a last return behind its face (by more than ``behind`` mm) may lie on a surface beyond the
-        # edge: the return boundary then lies in [last - ext, last + step] (see _inner_extension)
-        lo = last
-        if _behind_face(psegs, jv, px[idx], pz[idx]) > behind:
-            lo = last - side * _inner_extension(psegs, jv, rvx, rvz, band)
-        if pfocus.shape[0] > 0:
-            near = False
-            for q in range(pfocus.shape[0]):
-                if (rvx - pfocus[q, 0]) ** 2 + (rvz - pfocus[q, 1]) ** 2 <= focus_r * focus_r:
-                    near = True
-            if not near:
-                continue  # a face end away from the features that matter (e.g. a block's outer edge)
-        if not outer:
-            # an inner run end constrains only a face end that is already near it
-            rr_ = math.sqrt(rvx * rvx + rvz * rvz)
-            if abs(math.atan2(rvx, rvz) - last) * rr_ > max(2.0 * gate, 5.0 * step * rr_):
-                continue
-        # the occupancy boundary (outer ends only): the extreme vertex of all edges
-        ovx, ovz = rvx, rvz
-        if outer:
-            bo_best = -1e300
-            for j in range(m):
-                for k2 in range(2):
-                    px_ = psegs[j, 2 * k2]
-                    pz_ = psegs[j, 2 * k2 + 1]
-                    bb = side * math.atan2(px_, pz_)
-                    if bb > bo_best:
-                        bo_best = bb
-                        ovx = px_
-                        ovz = pz_
-        same = abs(ovx - rvx) <= _SAME_VERTEX_MM and abs(ovz - rvz) <= _SAME_VERTEX_MM
-        only_return = gap > hole_steps * step or (same and gap > 1.5 * step)
-        # the vertex the next hit is compared with: the return boundary when only it is bracketed
-        orng = math.sqrt(rvx * rvx + rvz * rvz) if only_return else math.sqrt(ovx * ovx + ovz * ovz)
-        if nr >= 0.0 and nr < orng - max(gate, occl):
-            if _occluded(bsegs, last, side, step, nxt, nr, orng, max(gate, occl)):
-                continue  # the next hit lies in front: an occlusion (or its shadow), not this object's edge
-        if only_return:
-            # rays beyond returned nothing: only the return boundary is known
-            _bracket_term(Hs, gs, rvx, rvz, lo, last + side * step, cx, cz, floor_sd)
-            added += 1
-        elif same:
-            _bracket_term(Hs, gs, rvx, rvz, lo, nxt, cx, cz, floor_sd)
-            added += 1
-        else:
-            d = min(step, gap)
-            _bracket_term(Hs, gs, rvx, rvz, lo, last + side * d, cx, cz, floor_sd)
-            _bracket_term(Hs, gs, ovx, ovz, nxt - side * d, nxt, cx, cz, floor_sd)
-            added += 2
-    return added
-
-
 @njit
 def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus, bsegs):
-    """The whole refinement. fp = [cm x, cm z, x0, z0, th0 rad, sigma^2, gate0, shrink, gate floor,
-    max iterations, step tol, cos max incidence, brackets 0/1, beam step rad, hole steps, occlusion mm,
-    lambda, min inliers, rv max, floor sd, focus radius, edge behind sigmas]; focus (k, 2) model points;
+    """The whole refinement. fp (N_PARAMS,) : the parameters, slots FP_*; focus (k, 2) model points;
     bsegs (k, 4) the other objects' posed expected edges (see ``_occluded``). Returns (x, z, th rad, cov_local (3, 3), cx, cz, n_in,
     rss, iterations, status) with status 0 ok, 1 too few inliers, 2 singular, 3 undetermined."""
-    cmx, cmz, x0, z0, th0, sig2, gate0, shrink, gate_floor = fp[0], fp[1], fp[2], fp[3], fp[4], fp[5], fp[6], fp[7], fp[8]
-    max_it, step_tol, cos_max_inc, use_sil, beam_step = int(fp[9]), fp[10], fp[11], fp[12] > 0.5, fp[13]
-    hole_steps, occl, lam, min_inl, rv_max, floor_sd = fp[14], fp[15], fp[16], int(fp[17]), fp[18], fp[19]
-    focus_r = fp[20]
-    behind = fp[21] * math.sqrt(sig2)
+    cmx, cmz, x0, z0, th0 = fp[FP_CM_X], fp[FP_CM_Z], fp[FP_X0], fp[FP_Z0], fp[FP_TH0]
+    sig2, gate0, shrink, gate_floor = fp[FP_SIGMA2], fp[FP_GATE0], fp[FP_GATE_SHRINK], fp[FP_GATE_FLOOR]
+    max_it, step_tol, cos_max_inc = int(fp[FP_MAX_ITERATIONS]), fp[FP_STEP_TOL], fp[FP_COS_MAX_INCIDENCE]
+    use_sil, beam_step = fp[FP_BRACKETS] > 0.5, fp[FP_BEAM_STEP]
+    hole_steps, occl, lam, min_inl = fp[FP_HOLE_STEPS], fp[FP_OCCLUSION_MM], fp[FP_LAMBDA], int(fp[FP_MIN_INLIERS])
+    rv_max, floor_sd, focus_r = fp[FP_RV_MAX], fp[FP_FLOOR_SD], fp[FP_FOCUS_RADIUS]
+    behind = fp[FP_EDGE_BEHIND_SIGMAS] * math.sqrt(sig2)
     pfocus = np.empty_like(focus)
     x = x0
     z = z0
@@ -532,7 +192,7 @@ def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus, bsegs):
             for q in range(focus.shape[0]):
                 pfocus[q, 0] = c * focus[q, 0] - s * focus[q, 1] + x
                 pfocus[q, 1] = s * focus[q, 0] + c * focus[q, 1] + z
-            _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, beam_step, hole_steps, occl, gate,
+            bracket_terms(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, beam_step, hole_steps, occl, gate,
                       floor_sd, pfocus, focus_r, gate_floor, px, pz, behind, bsegs)
         # prior at the start pose: its offset in local coordinates about the centre
         c0 = math.cos(th0)
@@ -679,14 +339,20 @@ def prior_matrix(prior_sigma) -> np.ndarray:
 
 
 def static_params(options: RefineOptions, focus_radius_mm: float = 10.0) -> np.ndarray:
-    """The kernel's parameter vector (22,) with the per-call slots (model centre, start pose, beam
-    step, model radius) left at 0; made once per options and reused."""
-    cos_max = 0.0 if options.max_incidence_deg is None else math.cos(math.radians(options.max_incidence_deg))
-    return np.array([0.0, 0.0, 0.0, 0.0, 0.0, options.sigma_mm ** 2, options.gate_mm, options.gate_shrink,
-                     options.gate_sigmas * options.sigma_mm, options.max_iterations, options.step_tol, cos_max,
-                     1.0 if options.silhouettes else 0.0, 0.0, options.hole_steps, options.occlusion_mm,
-                     options.lambda0, options.min_inliers, 0.0, TOL.length_mm, focus_radius_mm,
-                     options.edge_behind_sigmas])
+    """The kernel's parameter vector (N_PARAMS,) with the per-call slots (model centre, start pose,
+    beam step, model radius) left at 0; made once per options and reused."""
+    fp = np.zeros(N_PARAMS)
+    fp[FP_SIGMA2] = options.sigma_mm ** 2
+    fp[FP_GATE0], fp[FP_GATE_SHRINK] = options.gate_mm, options.gate_shrink
+    fp[FP_GATE_FLOOR] = options.gate_sigmas * options.sigma_mm
+    fp[FP_MAX_ITERATIONS], fp[FP_STEP_TOL] = options.max_iterations, options.step_tol
+    fp[FP_COS_MAX_INCIDENCE] = 0.0 if options.max_incidence_deg is None else math.cos(math.radians(options.max_incidence_deg))
+    fp[FP_BRACKETS] = 1.0 if options.silhouettes else 0.0
+    fp[FP_HOLE_STEPS], fp[FP_OCCLUSION_MM] = options.hole_steps, options.occlusion_mm
+    fp[FP_LAMBDA], fp[FP_MIN_INLIERS] = options.lambda0, options.min_inliers
+    fp[FP_FLOOR_SD], fp[FP_FOCUS_RADIUS] = TOL.length_mm, focus_radius_mm
+    fp[FP_EDGE_BEHIND_SIGMAS] = options.edge_behind_sigmas
+    return fp
 
 
 def refine_arrays(prep: PreparedModel, px, pz, bp, obo, oro, beam_step: float, initial: Pose2D, fp_static,
@@ -699,12 +365,13 @@ def refine_arrays(prep: PreparedModel, px, pz, bp, obo, oro, beam_step: float, i
     blockers : None or (k, 4) contiguous float64 segments, mm, the other objects' posed expected edges.
     """
     n = px.shape[0]
-    min_inl = int(fp_static[17])
+    min_inl = int(fp_static[FP_MIN_INLIERS])
     if n < min_inl:
         return no_fit(method, n, f"{n} points, fewer than {min_inl}", initial)
     fp = fp_static.copy()
-    fp[0], fp[1], fp[2], fp[3], fp[4] = prep.cm[0], prep.cm[1], initial.x, initial.z, math.radians(initial.theta)
-    fp[13], fp[18] = beam_step, prep.rv_max
+    fp[FP_CM_X], fp[FP_CM_Z] = prep.cm[0], prep.cm[1]
+    fp[FP_X0], fp[FP_Z0], fp[FP_TH0] = initial.x, initial.z, math.radians(initial.theta)
+    fp[FP_BEAM_STEP], fp[FP_RV_MAX] = beam_step, prep.rv_max
     kern = _refine_kernel if use_numba else _refine_kernel.py
     bl = _NO_SEGS if blockers is None else blockers
     x, z, th, cov_local, cx, cz, n_in, rss, it, status = kern(px, pz, bp, obo, oro, prep.segs, P, fp, focus, bl)
