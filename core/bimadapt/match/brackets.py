@@ -152,10 +152,31 @@ def _returning(psegs, cos_max_inc):
 
 
 @njit
-def _boundary_vertex(psegs, ret, side, beta, tol):
+def _shared_ends(psegs, ret, tol):
+    """(m, 2) bool: end e of returning segment j is also an end of another returning segment
+    (within ``tol`` mm in x and z), where a returning face continues."""
+    m = psegs.shape[0]
+    out = np.zeros((m, 2), dtype=np.bool_)
+    for j in range(m):
+        if not ret[j]:
+            continue
+        for e in range(2):
+            px_ = psegs[j, 2 * e]
+            pz_ = psegs[j, 2 * e + 1]
+            for jj in range(m):
+                if jj == j or not ret[jj]:
+                    continue
+                for ee in range(2):
+                    if abs(psegs[jj, 2 * ee] - px_) < tol and abs(psegs[jj, 2 * ee + 1] - pz_) < tol:
+                        out[j, e] = True
+    return out
+
+
+@njit
+def _boundary_vertex(psegs, ret, side, beta, shared_ends):
     """The end vertex of a returning face nearest in bearing to ``beta`` where that face stops on
-    ``side`` (its other end lies on the other side and no returning face continues from it).
-    Returns (found, x, z, segment index)."""
+    ``side`` (its other end lies on the other side and no returning face continues from it:
+    ``shared_ends``, see ``_shared_ends``). Returns (found, x, z, segment index)."""
     m = psegs.shape[0]
     best = 1e300
     bj = -1
@@ -173,14 +194,7 @@ def _boundary_vertex(psegs, ret, side, beta, tol):
             bp_ = math.atan2(px_, pz_)
             if side * (bp_ - math.atan2(qx_, qz_)) <= 0.0:
                 continue
-            shared = False
-            for jj in range(m):
-                if jj == j or not ret[jj]:
-                    continue
-                for ee in range(2):
-                    if abs(psegs[jj, 2 * ee] - px_) < tol and abs(psegs[jj, 2 * ee + 1] - pz_) < tol:
-                        shared = True
-            if shared:
+            if shared_ends[j, e]:
                 continue
             d = abs(bp_ - beta)
             if d < best:
@@ -249,8 +263,8 @@ def _occluded(bsegs, last, side, step, nxt, nr, orng, tol):
 
 
 @njit
-def bracket_terms(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_steps, occl, gate, floor_sd, pfocus,
-              focus_r, band, px, pz, behind, bsegs):
+def bracket_terms(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_steps, occl, gate, floor_sd,
+                  pfocus, focus_r, band, px, pz, behind, bsegs):
     """Bracket terms at every end of the object's runs of returns (see the module docstring).
 
     bp : (n,) bearings of the object's points, sorted; a run breaks where consecutive inliers are more
@@ -308,6 +322,7 @@ def bracket_terms(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, h
     ends_s[ne] = 1
     ne += 1
     m = psegs.shape[0]
+    shared = _shared_ends(psegs, ret, 1e-9)  # once per call, for every end
     added = 0
     for e in range(ne):
         idx = ends_i[e]
@@ -318,7 +333,7 @@ def bracket_terms(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, h
         if abs(nxt) > 1e299:
             continue  # the profile ends here: nothing known beyond
         gap = abs(nxt - last)
-        found, rvx, rvz, jv = _boundary_vertex(psegs, ret, side, last, 1e-9)
+        found, rvx, rvz, jv = _boundary_vertex(psegs, ret, side, last, shared)
         if not found:
             continue
         # a last return behind its face (by more than ``behind`` mm) may lie on a surface beyond the

@@ -52,6 +52,30 @@ N_PARAMS = 22
 
 
 @njit
+def _pair(px, pz, segs, j, cos_max_inc):
+    """(squared distance of point (px, pz) to segment j, whether the beam meets j there at less than
+    grazing incidence): the same arithmetic as ``_normal_equations``."""
+    ax = segs[j, 0]
+    az = segs[j, 1]
+    vx = segs[j, 2] - ax
+    vz = segs[j, 3] - az
+    L2 = vx * vx + vz * vz
+    u = ((px - ax) * vx + (pz - az) * vz) / L2
+    if u < 0.0:
+        u = 0.0
+    elif u > 1.0:
+        u = 1.0
+    qx = ax + u * vx
+    qz = az + u * vz
+    d2 = (px - qx) ** 2 + (pz - qz) ** 2
+    if cos_max_inc > 0.0:
+        qn = math.sqrt((qx * qx + qz * qz) * L2)
+        if qn > 0.0 and abs(-vz * qx + vx * qz) < cos_max_inc * qn:
+            return d2, False
+    return d2, True
+
+
+@njit
 def _normal_equations(px, pz, segs, cx, cz, gate, cos_max_inc, beyond_free=False, beyond_max=0.0):
     """Point-to-segment normal equations. segs (m, 4) posed; returns H (3, 3), g (3,), rss, n_in, labels.
 
@@ -69,13 +93,43 @@ def _normal_equations(px, pz, segs, cx, cz, gate, cos_max_inc, beyond_free=False
     n_in = 0
     m = segs.shape[0]
     lab = np.full(px.shape[0], -1, dtype=np.int64)
+    # each segment's bounding box: a segment whose box lies farther than the previous point's
+    # segment (an upper bound of the nearest distance) cannot be the nearest and is not projected;
+    # every other one is, in index order, so the pairing is the exhaustive one (first index on ties)
+    x0 = np.empty(m)
+    x1 = np.empty(m)
+    z0 = np.empty(m)
+    z1 = np.empty(m)
+    for j in range(m):
+        x0[j] = min(segs[j, 0], segs[j, 2])
+        x1[j] = max(segs[j, 0], segs[j, 2])
+        z0[j] = min(segs[j, 1], segs[j, 3])
+        z1[j] = max(segs[j, 1], segs[j, 3])
+    jp = -1
     for i in range(px.shape[0]):
         best = 1e300
         bqx = 0.0
         bqz = 0.0
         bj = -1
         bu = 0.0
+        upper = 1e300
+        if jp >= 0:
+            d2p, okp = _pair(px[i], pz[i], segs, jp, cos_max_inc)
+            if okp:
+                upper = d2p
         for j in range(m):
+            ex = x0[j] - px[i]
+            if ex < 0.0:
+                ex = px[i] - x1[j]
+                if ex < 0.0:
+                    ex = 0.0
+            ez = z0[j] - pz[i]
+            if ez < 0.0:
+                ez = pz[i] - z1[j]
+                if ez < 0.0:
+                    ez = 0.0
+            if ex * ex + ez * ez > upper * (1.0 + 1e-9):
+                continue  # no point of this segment is as near as the upper bound
             ax = segs[j, 0]
             az = segs[j, 1]
             vx = segs[j, 2] - ax
@@ -103,6 +157,8 @@ def _normal_equations(px, pz, segs, cx, cz, gate, cos_max_inc, beyond_free=False
                 bj = j
                 bu = u_raw
         r = math.sqrt(best)
+        if bj >= 0:
+            jp = bj
         if beyond_free and bj >= 0 and (bu < 0.0 or bu > 1.0):
             vx = segs[bj, 2] - segs[bj, 0]
             vz = segs[bj, 3] - segs[bj, 1]
