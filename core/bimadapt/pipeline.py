@@ -182,8 +182,10 @@ class _Matcher:
             return prepare_scene_grcsm(model, self.ids, self.joint.gap_width_mm, self._grcsm_options())
         return model
 
-    def fit(self, prepared, points) -> dict:
-        """{workpiece id: FitResult}."""
+    def fit(self, prepared, points, initial=None, window=None) -> dict:
+        """{workpiece id: FitResult}. initial / window : the default method's scene search window
+        around a believed scene pose (None: the design, the whole window); ``scene_fit`` keeps the
+        default method's last scene FitResult."""
         from .match.associate import model_profile, model_profile_grcsm
         from .match.cicp import cicp_match
         from .match.icp import icp_match
@@ -191,7 +193,10 @@ class _Matcher:
         from .match.types import no_fit
 
         if self.method == "default":
-            r = model_profile(prepared, points)
+            from .match.types import IDENTITY
+
+            r = model_profile(prepared, points, IDENTITY if initial is None else initial, window)
+            self.scene_fit = r.scene
             return r.workpieces if r.ok else {w: no_fit(self.method, len(points), r.message) for w in self.ids}
         if self.method in ("seed-grcsm", "mrcsm"):
             r = model_profile_grcsm(prepared, points)
@@ -233,6 +238,10 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     fit_secs = np.full(P, np.nan)
     cpu = np.full(P, np.nan)
     ids = matcher.ids
+    track = matcher.assoc.scene_track if method == "default" else None
+    tracked = None  # the previous profile's scene pose, in its view's reference plane
+    from .match.bnb import inside_window
+
     for i in range(P):
         if i not in todo:
             continue
@@ -252,7 +261,19 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
             prepared[key] = matcher.prepare(model, {ids[0]: c[0][None], ids[1]: c[2][None]})
         pts = view.points_in_reference(scan.profile(i))
         t0 = time.perf_counter()
-        result = matcher.fit(prepared[key], pts)
+        result = None
+        if tracked is not None:
+            # the scene search around the previous profile's scene pose; the whole window when that
+            # fails or its optimum lies at the local window's border
+            result = matcher.fit(prepared[key], pts, tracked, track)
+            sf = matcher.scene_fit
+            if not (sf.ok and inside_window(prepared[key].tables.scene, tracked, sf.pose, track)):
+                result = None
+        if result is None:
+            result = matcher.fit(prepared[key], pts)
+        if track is not None:
+            sf = matcher.scene_fit
+            tracked = sf.pose if sf.ok else None
         fit_secs[i] = time.perf_counter() - t0
         for k, w in enumerate(ids):
             fit = view.fit_in_profile(result.get(w))

@@ -31,7 +31,7 @@ import numpy as np
 from ._jit import njit
 from .lookup import SCORE_MAX, PrecomputedTable
 from .options import BnbOptions
-from .types import IDENTITY, FitResult, Pose2D, SearchWindow, check_points, correction_to_pose, no_fit
+from .types import IDENTITY, FitResult, Pose2D, SearchWindow, check_points, correction_to_pose, no_fit, rot2
 
 
 def search_grid(table: PrecomputedTable, points: np.ndarray, window: SearchWindow, angle_step_deg=None):
@@ -356,10 +356,32 @@ def bnb_match(table: PrecomputedTable, points, window: SearchWindow | None = Non
                      n_points=len(d))
 
 
+def window_offset(table: PrecomputedTable, initial: Pose2D, pose: Pose2D) -> tuple[float, float, float]:
+    """Where ``pose`` lies in a search window around ``initial``: the data-to-model correction
+    (tau x mm, tau z mm, phi deg) of ``bnb_match`` (u = R(phi) (d - c) + c + tau, c the table's
+    pivot) with pose = initial o correction (the inverse of ``correction_to_pose``)."""
+    corr = initial.inverse().compose(pose)
+    phi = -corr.theta
+    c = np.asarray(table.pivot, dtype=np.float64)
+    tau = rot2(phi) @ (c - np.array([corr.x, corr.z])) - c
+    return float(tau[0]), float(tau[1]), float(phi)
+
+
+def inside_window(table: PrecomputedTable, initial: Pose2D, pose: Pose2D, window: SearchWindow,
+                  margin_cells: float = 2.0) -> bool:
+    """True when ``pose`` lies in ``window`` around ``initial`` by at least ``margin_cells`` table
+    cells (translation) and the rotation step that moves a point 100 mm from the pivot by that
+    much (rotation): an optimum of a search in that window that is not at its border."""
+    tx, tz, phi = window_offset(table, initial, pose)
+    m = margin_cells * table.cell_mm
+    return (abs(tx) <= window.x_mm - m and abs(tz) <= window.z_mm - m
+            and abs(phi) <= window.theta_deg - math.degrees(m / 100.0))
+
+
 def correction_of(table: PrecomputedTable, angles, j: int, a: int, b: int) -> Pose2D:
     """Model-to-data pose of rotation index j and cell offsets (a, b)."""
     h = table.cell_mm
     return correction_to_pose(float(angles[j]), (a * h, b * h), table.pivot)
 
 
-__all__ = ["bnb_match", "search_grid", "base_indices"]
+__all__ = ["bnb_match", "search_grid", "base_indices", "window_offset", "inside_window"]
