@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 
 from bimadapt.bench import _simulate, field_cases
-from bimadapt.match.bnb import inside_window, window_offset
-from bimadapt.match.lookup import build_precomputed
+from bimadapt.match.bnb import SubWindow, bnb_match, correction_of, inside_window, window_offset
+from bimadapt.match.brute import brute_scores
+from bimadapt.match.options import BnbOptions
+from bimadapt.match.synthetic import small_problem
+from bimadapt.match.lookup import SCORE_MAX, build_precomputed
 from bimadapt.match.types import Pose2D, SearchWindow, correction_to_pose
 from bimadapt.pipeline import PerceptionOptions, _association_options, perceive
 from bimadapt.sense.field import DEV_SEEDS
@@ -26,6 +29,36 @@ def test_window_offset_inverts_the_correction_and_inside_window_keeps_a_margin(r
         np.testing.assert_allclose(window_offset(table, initial, pose), [*tau, phi], atol=1e-9)
         inside = bool(np.all(np.abs(tau) <= 4.0) and abs(phi) <= 3.0 - np.degrees(2.0 / 100.0))
         assert inside_window(table, initial, pose, win) == inside
+
+
+def test_a_sub_window_search_is_the_exhaustive_search_over_its_leaves(rng):
+    # seeded problems: the part's optimum is the brute-force best of the whole search's leaves in
+    # the part (first in (rotation, a, b) order on ties), the whole search's when it lies there
+    for _ in range(15):
+        lines, _, pts = small_problem(rng)
+        tab = build_precomputed(lines, 1.0, 1.0)
+        whole = SearchWindow(8.0, 8.0, 6.0)
+        o = BnbOptions(cell_mm=1.0, sigma_mm=1.0, window=whole, min_score_fraction=0.0)
+        scores, angles, A, B = brute_scores(tab, pts, whole)
+        around = Pose2D(*rng.uniform(-4, 4, 2), float(rng.uniform(-3, 3)))
+        part = SubWindow(3.0, 2.0, 2.0, around=around, whole=whole)
+        fit = bnb_match(tab, pts, part, o)
+        tx, tz, phi = window_offset(tab, Pose2D(0.0, 0.0, 0.0), around)
+        step = angles[1] - angles[0]
+        jc = int(np.clip(round((phi - angles[0]) / step), 0, len(angles) - 1))
+        dj = int(np.ceil(2.0 / step - 1e-9))
+        js = slice(max(jc - dj, 0), min(jc + dj, len(angles) - 1) + 1)
+        ac, bc = int(round(tx)), int(round(tz))
+        aa = slice(max(ac - 3, -A) + A, min(ac + 3, A) + A + 1)
+        bb = slice(max(bc - 2, -B) + B, min(bc + 2, B) + B + 1)
+        sub = np.full_like(scores, np.iinfo(np.int64).min)
+        sub[js, aa, bb] = scores[js, aa, bb]
+        j, a, b = np.unravel_index(int(np.argmax(sub)), sub.shape)
+        assert fit.pose == correction_of(tab, angles, int(j), int(a) - A, int(b) - B)
+        assert round(fit.score * SCORE_MAX) == sub[j, a, b]
+        best = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        if sub[best] == scores[best]:  # the whole search's optimum lies in the part: the same pose
+            assert fit.pose == bnb_match(tab, pts, whole, o).pose
 
 
 @pytest.fixture(scope="module")

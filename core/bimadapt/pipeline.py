@@ -149,6 +149,10 @@ def _association_options(options: PerceptionOptions, spec, joint: Joint | None =
 
 METHODS = ("default", "seed-grcsm", "mrcsm", "cicp", "icp")
 
+TRACK_MIN_SCORE_RATIO = 0.8
+"""A tracked scene fit (AssociationOptions.scene_track) scoring less per point than this fraction of
+the previous profile's is searched again over the whole window."""
+
 
 class _Matcher:
     """One modelling method behind one interface: prepare(model, focus) once, fit(points) per profile.
@@ -221,6 +225,12 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     scan's metadata). method : one of METHODS (the default matcher unless comparing). profiles :
     optional indices to model (the others come back as 'no fit'; for slow baselines).
     progress : optional callable(i, P). Returns the PerceivedJoint.
+
+    The default method tracks the scene along the scan (AssociationOptions.scene_track): once two
+    consecutive profiles agree on the scene pose, the next profile's scene search scores only the
+    whole search's poses within the small window around it (bnb.SubWindow: the same optimum when it
+    lies there), and searches the whole window when that fails, its optimum lies at the small
+    window's border or it scores less than TRACK_MIN_SCORE_RATIO of the previous profile per point.
     """
     spec = sensor_of(scan, spec)
     views = ExpectedViews(scene, joint, spec, options.reuse_mm, options.reuse_deg)
@@ -239,8 +249,8 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     cpu = np.full(P, np.nan)
     ids = matcher.ids
     track = matcher.assoc.scene_track if method == "default" else None
-    tracked = None  # the previous profile's scene pose, in its view's reference plane
-    from .match.bnb import inside_window
+    tracked = last = None  # (scene pose, score per point) of the previous profile, in its view's plane
+    from .match.bnb import SubWindow, inside_window
 
     for i in range(P):
         if i not in todo:
@@ -264,16 +274,24 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
         result = None
         if tracked is not None:
             # the scene search around the previous profile's scene pose; the whole window when that
-            # fails or its optimum lies at the local window's border
-            result = matcher.fit(prepared[key], pts, tracked, track)
+            # fails, its optimum lies at the local window's border or scores clearly less per point
+            part = SubWindow(track.x_mm, track.z_mm, track.theta_deg, around=tracked[0],
+                             whole=matcher.assoc.scene.window)
+            result = matcher.fit(prepared[key], pts, None, part)
             sf = matcher.scene_fit
-            if not (sf.ok and inside_window(prepared[key].tables.scene, tracked, sf.pose, track)):
+            if not (sf.ok and inside_window(prepared[key].tables.scene, tracked[0], sf.pose, track)
+                    and sf.score / sf.n_points >= TRACK_MIN_SCORE_RATIO * tracked[1]):
                 result = None
         if result is None:
             result = matcher.fit(prepared[key], pts)
         if track is not None:
+            # tracked from a scene pose only once two consecutive profiles agree on it (a lone
+            # false match of the whole window is not followed)
             sf = matcher.scene_fit
-            tracked = sf.pose if sf.ok else None
+            here = (sf.pose, sf.score / max(1, sf.n_points)) if sf.ok else None
+            agree = here is not None and last is not None and inside_window(prepared[key].tables.scene, last[0],
+                                                                               sf.pose, track)
+            tracked, last = (here if agree else None), here
         fit_secs[i] = time.perf_counter() - t0
         for k, w in enumerate(ids):
             fit = view.fit_in_profile(result.get(w))

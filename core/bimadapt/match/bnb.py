@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -212,10 +213,14 @@ def _bound_rot(grids_flat, offs, nx, nz, IX, IZ, j, a0, b0, k):
 
 @njit
 def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
-    """Best-first branch and bound. ip = [nx, nz, A, B, K, nlev, min_score, max_nodes],
-    fp = [pivot x, pivot z, origin x, origin z, cell]. Returns (score, j, a, b, evaluations, status
-    0 ok / 1 none / 2 cap)."""
+    """Best-first branch and bound. ip = [nx, nz, A, B, K, nlev, min_score, max_nodes, j_first,
+    a_lo, a_hi, b_lo, b_hi]: the leaves are rotations j_first + (0 .. len(cosv) - 1) of the whole
+    search's 2J + 1 and translations a in [a_lo, a_hi], b in [b_lo, b_hi] of its [-A, A] x [-B, B]
+    (the whole search: 0, -A, A, -B, B; ties are broken by the whole search's order either way).
+    fp = [pivot x, pivot z, origin x, origin z, cell]. Returns (score, j (local), a, b, evaluations,
+    status 0 ok / 1 none / 2 cap)."""
     nx, nz, A, B, K, nlev, min_score, max_nodes = ip[0], ip[1], ip[2], ip[3], ip[4], ip[5], ip[6], ip[7]
+    jf, alo, ahi, blo, bhi = ip[8], ip[9], ip[10], ip[11], ip[12]
     pivx, pivz, ox, oz, h = fp[0], fp[1], fp[2], fp[3], fp[4]
     nrot_ = cosv.shape[0]
     IX = np.empty((nrot_, px.shape[0]), dtype=np.int64)
@@ -243,14 +248,14 @@ def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
     mid = 0.5 * (anglesr[j1] + anglesr[j0])
     if j0 != j1:
         slot = _run_slot(tree, RX, RZ, RE, nslot, j0, j1, nrot, px, pz, pivx, pivz, ox, oz, h, anglesr, rr)
-        bnd = _bound_cached(grids_flat, offs, nx, nz, RX, RZ, RE, slot, -A, -B, K, nlev)
+        bnd = _bound_cached(grids_flat, offs, nx, nz, RX, RZ, RE, slot, alo, blo, K, nlev)
     else:
-        bnd = _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, cosv[0], sinv[0], rr, 0.0, -A, -B, K,
+        bnd = _bound(grids_flat, offs, nx, nz, px, pz, pivx, pivz, ox, oz, h, cosv[0], sinv[0], rr, 0.0, alo, blo, K,
                      nlev)
     evals += 1
     if bnd >= min_score:
-        heapq.heappush(heap, (np.int64(-bnd), np.int64(0), np.int64(j0), np.int64(j1), np.int64(-A), np.int64(-B),
-                              np.int64(K)))
+        heapq.heappush(heap, (np.int64(-bnd), np.int64(jf * NA * NB + (alo + A) * NB + (blo + B)), np.int64(j0),
+                              np.int64(j1), np.int64(alo), np.int64(blo), np.int64(K)))
     while len(heap) > 0:
         nb, key, j0, j1, a0, b0, k = heapq.heappop(heap)
         if j0 == j1 and k == 0:
@@ -276,7 +281,7 @@ def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
                     b = _bound_cached(grids_flat, offs, nx, nz, RX, RZ, RE, slot, a0, b0, k, nlev)
                 evals += 1
                 if b >= min_score:
-                    kk = c0 * NA * NB + (a0 + A) * NB + (b0 + B)
+                    kk = (c0 + jf) * NA * NB + (a0 + A) * NB + (b0 + B)
                     heapq.heappush(heap, (np.int64(-b), np.int64(kk), np.int64(c0), np.int64(c1), a0, b0, k))
         else:
             hs = 1 << (k - 1)
@@ -287,7 +292,7 @@ def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
                 for db in (0, hs):
                     ca = a0 + da
                     cb = b0 + db
-                    if ca > A or cb > B:
+                    if ca > ahi or cb > bhi:
                         continue
                     if j0 == j1:
                         _rot_cells(IX, IZ, have, j0, px, pz, pivx, pivz, ox, oz, h, cosv, sinv)
@@ -296,7 +301,7 @@ def _bnb_kernel(grids_flat, offs, ip, px, pz, fp, cosv, sinv, anglesr, rr):
                         b = _bound_cached(grids_flat, offs, nx, nz, RX, RZ, RE, slot, ca, cb, k - 1, nlev)
                     evals += 1
                     if b >= min_score:
-                        kk = j0 * NA * NB + (ca + A) * NB + (cb + B)
+                        kk = (j0 + jf) * NA * NB + (ca + A) * NB + (cb + B)
                         heapq.heappush(heap, (np.int64(-b), np.int64(kk), j0, j1, np.int64(ca), np.int64(cb),
                                               np.int64(k - 1)))
     return 0, 0, 0, 0, evals, 1
@@ -314,6 +319,16 @@ def _levels_needed(A: int, B: int, rmax: float, theta_deg: float, h: float) -> t
     return K, kk
 
 
+@dataclass(frozen=True)
+class SubWindow(SearchWindow):
+    """A part of a search: the leaves of the search over ``whole`` (around ``bnb_match``'s initial)
+    that lie within these half-widths of the leaf nearest the pose ``around``. Its optimum is the
+    whole search's when that lies inside the part (the same leaves, scores and tie order)."""
+
+    around: Pose2D = IDENTITY
+    whole: SearchWindow = SearchWindow(0.0, 0.0, 0.0)
+
+
 def bnb_match(table: PrecomputedTable, points, window: SearchWindow | None = None, options: BnbOptions = BnbOptions(),
               initial: Pose2D = IDENTITY, use_numba: bool = True) -> FitResult:
     """Exact best pose of the discretised table score, by branch and bound.
@@ -326,12 +341,35 @@ def bnb_match(table: PrecomputedTable, points, window: SearchWindow | None = Non
     """
     pts = check_points(points)
     window = options.window if window is None else window
+    part = window if isinstance(window, SubWindow) else None
+    if part is not None:
+        window = part.whole
     method = "bnb"
     if len(pts) == 0:
         return no_fit(method, 0, "empty profile", initial)
     d = pts if initial == IDENTITY else initial.inverse().apply(pts)
     angles, A, B, r = search_grid(table, d, window, options.angle_step_deg)
-    K, need = _levels_needed(A, B, float(r.max()), window.theta_deg, table.cell_mm)
+    jf, nrot, alo, ahi, blo, bhi = 0, len(angles), -A, A, -B, B
+    if part is not None:
+        # the whole search's leaves within the part's half-widths of the lattice point nearest ``around``
+        h = table.cell_mm
+        tx, tz, phi = window_offset(table, initial, part.around)
+        step = float(angles[1] - angles[0]) if len(angles) > 1 else 1.0
+        jc = min(max(int(round((phi - float(angles[0])) / step)), 0), len(angles) - 1)
+        dj = int(math.ceil(part.theta_deg / step - 1e-9))
+        jf, jl = max(jc - dj, 0), min(jc + dj, len(angles) - 1)
+        nrot = jl - jf + 1
+        ac, bc = int(round(tx / h)), int(round(tz / h))
+        da, db = int(math.floor(part.x_mm / h + 1e-9)), int(math.floor(part.z_mm / h + 1e-9))
+        alo, ahi = max(ac - da, -A), min(ac + da, A)
+        blo, bhi = max(bc - db, -B), min(bc + db, B)
+        if alo > ahi or blo > bhi:
+            return no_fit(method, len(d), "the part of the window lies outside it", initial)
+    if part is None:
+        K, need = _levels_needed(A, B, float(r.max()), window.theta_deg, table.cell_mm)
+    else:  # the part's root: its own translation block and rotation run
+        half_theta = 0.5 * float(angles[jf + nrot - 1] - angles[jf])
+        K, need = _levels_needed((max(ahi - alo, bhi - blo) + 1) // 2, 0, float(r.max()), half_theta, table.cell_mm)
     tab = table
     flat, offs = table.flat_grids(need)
     key = ("angles", len(angles), float(angles[-1]))
@@ -339,10 +377,12 @@ def bnb_match(table: PrecomputedTable, points, window: SearchWindow | None = Non
         ar_ = np.radians(angles)
         table.cache[key] = (ar_, np.cos(ar_), np.sin(ar_))
     ar, cosv, sinv = table.cache[key]
+    if part is not None:
+        ar, cosv, sinv = ar[jf:jf + nrot], cosv[jf:jf + nrot], sinv[jf:jf + nrot]
     min_score = int(math.ceil(options.min_score_fraction * len(d) * SCORE_MAX))
     kern = _bnb_kernel if use_numba else _bnb_kernel.py
     nx, nz = tab.grid.shape
-    ip = np.array([nx, nz, A, B, K, len(offs), min_score, options.max_nodes], dtype=np.int64)
+    ip = np.array([nx, nz, A, B, K, len(offs), min_score, options.max_nodes, jf, alo, ahi, blo, bhi], dtype=np.int64)
     fp = np.array([tab.pivot[0], tab.pivot[1], tab.grid.origin[0], tab.grid.origin[1], tab.cell_mm])
     score, j, a, b, evals, status = kern(flat, offs, ip, np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1]),
                                          fp, cosv, sinv, ar, r)
@@ -351,6 +391,7 @@ def bnb_match(table: PrecomputedTable, points, window: SearchWindow | None = Non
     if status == 2:
         return no_fit(method, len(d), f"search exceeded {options.max_nodes} nodes", initial, evals)
     h = tab.cell_mm
+    j += jf
     pose = initial.compose(correction_to_pose(float(angles[j]), (a * h, b * h), tab.pivot))
     return FitResult(pose=pose, score=float(score) / SCORE_MAX, levels=K, evaluations=int(evals), method=method,
                      n_points=len(d))

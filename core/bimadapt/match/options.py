@@ -197,10 +197,10 @@ class AssociationOptions:
     scene pose holds the open direction, its sigma in the covariance. For joints whose design leaves
     a workpiece's near-joint edge unseen: a tee's flange, a lap's lower plate (pipeline sets it)."""
     scene_track: SearchWindow | None = field(default_factory=lambda: SearchWindow(6.0, 6.0, 3.0))
-    """Along a scan (pipeline.perceive): the scene search of a profile runs in this window around the
-    previous profile's scene pose (neighbouring profiles see nearly the same scene), and in the whole
-    ``scene.window`` when that fails or its optimum lies at the window's border. None: the whole
-    window for every profile."""
+    """Along a scan (pipeline.perceive): the scene search of a profile scores only the poses of the
+    whole search within this window of the previous profile's scene pose (neighbouring profiles see
+    nearly the same scene; bnb.SubWindow), and all of ``scene.window`` when that fails or its
+    optimum lies at the window's border. None: the whole window for every profile."""
 
     def with_(self, **kw) -> "AssociationOptions":
         return replace(self, **kw)
