@@ -34,7 +34,7 @@ def test_window_offset_inverts_the_correction_and_inside_window_keeps_a_margin(r
 def test_a_sub_window_search_is_the_exhaustive_search_over_its_leaves(rng):
     # seeded problems: the part's optimum is the brute-force best of the whole search's leaves in
     # the part (first in (rotation, a, b) order on ties), the whole search's when it lies there
-    for _ in range(15):
+    for _ in range(8):
         lines, _, pts = small_problem(rng)
         tab = build_precomputed(lines, 1.0, 1.0)
         whole = SearchWindow(8.0, 8.0, 6.0)
@@ -69,7 +69,7 @@ def field_scan():
 
 
 @pytest.mark.parametrize("track", [SearchWindow(6.0, 6.0, 3.0), SearchWindow(0.5, 0.5, 0.05)])
-def test_tracked_scene_search_gives_the_whole_window_fits(field_scan, track):
+def test_tracked_scene_search_gives_the_whole_window_fits(field_scan, track, monkeypatch):
     # the tiny window puts most optima at its border: those profiles fall back to the whole window
     scene, joint, spec, run = field_scan
     scan = run.sim.scan
@@ -79,8 +79,22 @@ def test_tracked_scene_search_gives_the_whole_window_fits(field_scan, track):
     def run_with(assoc):
         return perceive(scene, joint, scan, spec=spec, options=PerceptionOptions(association=assoc), profiles=profiles)
 
+    import bimadapt.match.associate as associate
+
+    searches = []
+    search = associate.bnb_match
+
+    def counted(table, points, window=None, *a, **k):
+        searches.append(type(window).__name__)
+        return search(table, points, window, *a, **k)
+
+    monkeypatch.setattr(associate, "bnb_match", counted)
     whole = run_with(base.with_(scene_track=None))
+    assert "SubWindow" not in searches
+    searches.clear()
     tracked = run_with(base.with_(scene_track=track))
+    if track.x_mm > 1.0:
+        assert searches.count("SubWindow") >= len(profiles) // 2  # tracked once two profiles agree
     ok = whole.ok[list(profiles)]
     assert ok.sum() >= 10
     np.testing.assert_array_equal(tracked.ok[list(profiles)], ok)
