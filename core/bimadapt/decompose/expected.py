@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..frames import invert
+from ..geometry.inplane import Pose2D
 from ..model.scene import Joint, Scene
 
 
@@ -146,8 +147,6 @@ class ExpectedViews:
         shifted = rel.copy()
         shifted[2, 3] += a
         M = invert(rel_ref) @ shifted  # T_reference_profile: profile points -> reference plane
-        from ..match.types import Pose2D
-
         return replace(view, to_reference=Pose2D(float(M[0, 3]), float(M[2, 3]),
                                                  float(np.degrees(np.arctan2(M[2, 0], M[0, 0])))))
 
