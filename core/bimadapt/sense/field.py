@@ -60,8 +60,10 @@ from ..tolerance import TOL
 
 DEV_SEEDS = tuple(range(1000, 1012))
 """Seeds of the development set: perception may be tuned on these."""
-HELDOUT_SEEDS = (9101, 9102, 9103)
-"""Seeds of the held-out set: `bimadapt bench` reports these; nothing is ever tuned on them."""
+HELDOUT_SEEDS = (9201, 9202, 9203, 9204, 9205)
+"""Seeds of the held-out set: `bimadapt bench` reports these; nothing is ever tuned on them. Drawn
+fresh for issue 13's second round (the earlier 9101-9103 were looked at under two truth definitions
+and are retired: neither set)."""
 FIELD_MODELS = ("butt_square", "butt_bevel", "tee_square", "tee_bevel", "lap_square", "lap_bevel", "door_casing_joint")
 """The sample models (ifc_samples/NAME.ifc) whose designed sections the family deviates."""
 
