@@ -56,6 +56,11 @@ _SAME_VERTEX_MM = TOL.ray_mm
 """Occupancy and return boundaries closer than this are one vertex (a visibility cut can leave a
 sliver of a grazing wall, a few 1e-4 mm long, at the edge)."""
 
+EDGE_BREAK_MM = 1.0
+"""The largest edge break (a round's radius, a chamfer's leg) the design may lack: the object's own
+returns past a face's end, off its model and within this of the face's line, are its edge's returns
+(``_own_reach``)."""
+
 
 
 @njit
@@ -244,6 +249,24 @@ def _next_beyond(idx, side, lab, bp, obo, oro):
                 break
             i -= 1
     return nxt, nr
+
+
+@njit
+def _own_reach(idx, side, lab, bp, obo, max_gap, px, pz, psegs, j):
+    """Bearing of the farthest of the object's own points outside the gate (label -1) that follow
+    return ``idx`` on ``side`` without a hole (``max_gap`` rad) or another object's point between,
+    and lie within EDGE_BREAK_MM of the line of face ``j`` (a round or chamfer, or the face going
+    on; deeper points are a wall turned into view, whose top is the face's end)."""
+    last = bp[idx]
+    i = idx + side
+    while (0 <= i < bp.shape[0] and lab[i] == -1 and side * (bp[i] - last) <= max_gap
+           and abs(_behind_face(psegs, j, px[i], pz[i])) <= EDGE_BREAK_MM):
+        k = np.searchsorted(obo, min(last, bp[i]))
+        if k < obo.shape[0] and obo[k] < max(last, bp[i]):
+            break  # another object's hit between them
+        last = bp[i]
+        i += side
+    return last
 
 
 @njit
@@ -449,6 +472,16 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
             rr_ = math.sqrt(rvx * rvx + rvz * rvz)
             if abs(math.atan2(rvx, rvz) - last) * rr_ > max(2.0 * gate, 5.0 * step * rr_):
                 continue
+        if nr == -2.0 and gap <= hole_steps * step:
+            # the object's own returns go on past the run's end, off its model: an edge break the
+            # design lacks (a round or a chamfer, seen down to the grazing limit) or the face going
+            # on. The sharp edge's face end lies between the last return on the face and the
+            # farthest of those returns (the bracket's width is then the edge's uncertainty);
+            # nothing is known of the occupancy boundary
+            far = _own_reach(idx, side, lab, bp, obo, hole_steps * step, px, pz, psegs, jv)
+            _bracket_term(Hs, gs, rvx, rvz, lo, far + side * step, cx, cz, floor_sd)
+            added += 1
+            continue
         # the occupancy boundary (outer ends only): the extreme vertex of all edges
         ovx, ovz = rvx, rvz
         if outer:
