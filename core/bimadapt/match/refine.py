@@ -18,7 +18,10 @@ a run, with beam step d:
 - at the outer ends, the occupancy boundary (the extreme vertex of all its edges, e.g. the foot of a
   grazing wall) lies between the ray before the next foreign hit and that hit, [next - d, next];
 - when both are the same vertex (within TOL.ray_mm: the visibility cut leaves slivers of grazing
-  walls) and the next hit is adjacent, it lies in [last, next].
+  walls) and the next hit is adjacent, it lies in [last, next];
+- when the next hit is the object's own, off its model and within EDGE_BREAK_MM of the face's line
+  (an edge break the design lacks: a round, a chamfer), the return boundary lies between the last
+  return and the last of those returns, and no occupancy boundary is known.
 Each is a uniform quantisation: the vertex is held to the bracket's mid ray with variance
 (range x bracket width)^2 / 12. Range noise widens the return boundary: a last return more than
 ``edge_behind_sigmas`` behind its face may be a return of a surface beyond the edge that the model
