@@ -350,3 +350,22 @@ def hampel_detrended(stations, series, window: int = 7, n_sigma: float = 3.0, si
     return flags[:, 0] if one else flags
 
 
+def fill_by_interpolation(stations, series, keep) -> np.ndarray:
+    """Replace the samples not in ``keep`` by linear interpolation along ``stations`` from the kept
+    ones; beyond the first / last kept sample, linear extrapolation from the two nearest kept ones
+    (constant with only one). stations : (n,) mm; series : (n, k); keep : (n,) bool with at least
+    one True. Returns (n, k)."""
+    s = np.asarray(stations, dtype=np.float64)
+    x = np.array(series, dtype=np.float64)
+    keep = np.asarray(keep, dtype=bool)
+    if not keep.any():
+        raise ValueError("keep: no sample to interpolate from")
+    ks = np.flatnonzero(keep)
+    for c in range(x.shape[1]):
+        x[~keep, c] = np.interp(s[~keep], s[keep], x[keep, c])
+        if len(ks) >= 2:
+            for end, (i0, i1) in (("lo", ks[:2]), ("hi", ks[-2:])):
+                out = ~keep & ((s < s[ks[0]]) if end == "lo" else (s > s[ks[-1]]))
+                slope = (x[i1, c] - x[i0, c]) / (s[i1] - s[i0])
+                x[out, c] = x[i0, c] + slope * (s[out] - s[i0])
+    return x
