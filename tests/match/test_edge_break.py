@@ -2,8 +2,8 @@
 returns on it lie off the sharp model. Before, they ended the face's run where the break begins and
 the unseen bevel's foot was pinned against them: on the field family's butt bevel (DEV seed 1001,
 B's corner rounded by 0.83 mm, its bevel face unseen) B came out 1.5-3.7 mm too far from A, with a
-0.05 mm width sigma. Now the face's end lies between the last return on the face and the last of
-the break's returns (match.refine._own_reach), and that bracket's width is in the covariance."""
+0.05 mm width sigma. Now the face's end lies where the break's returns stop (match.refine._own_reach:
+on a chamfer its foot, on a round near the wall), the sharp edge's position across the beam."""
 
 import numpy as np
 

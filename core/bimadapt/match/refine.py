@@ -20,8 +20,9 @@ a run, with beam step d:
 - when both are the same vertex (within TOL.ray_mm: the visibility cut leaves slivers of grazing
   walls) and the next hit is adjacent, it lies in [last, next];
 - when the next hit is the object's own, off its model and within EDGE_BREAK_MM of the face's line
-  (an edge break the design lacks: a round, a chamfer), the return boundary lies between the last
-  return and the last of those returns, and no occupancy boundary is known.
+  (an edge break the design lacks: a round, a chamfer), the return boundary lies in [far, far + d]
+  with far the last of those returns (the break's end, at the sharp edge's wall), and no occupancy
+  boundary is known.
 Each is a uniform quantisation: the vertex is held to the bracket's mid ray with variance
 (range x bracket width)^2 / 12. Range noise widens the return boundary: a last return more than
 ``edge_behind_sigmas`` behind its face may be a return of a surface beyond the edge that the model
@@ -477,12 +478,12 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
                 continue
         if nr == -2.0 and gap <= hole_steps * step:
             # the object's own returns go on past the run's end, off its model: an edge break the
-            # design lacks (a round or a chamfer, seen down to the grazing limit) or the face going
-            # on. The sharp edge's face end lies between the last return on the face and the
-            # farthest of those returns (the bracket's width is then the edge's uncertainty);
-            # nothing is known of the occupancy boundary
+            # design lacks (a round or a chamfer, seen down to the grazing limit, which lies within
+            # r (1 - sin(max incidence)) of the wall on a round, at a chamfer's foot on it) or the
+            # face going on. The sharp edge's face end lies across the beam where they stop: the
+            # farthest of them is the last return; nothing is known of the occupancy boundary
             far = _own_reach(idx, side, lab, bp, obo, hole_steps * step, px, pz, psegs, jv)
-            _bracket_term(Hs, gs, rvx, rvz, lo, far + side * step, cx, cz, floor_sd)
+            _bracket_term(Hs, gs, rvx, rvz, far, far + side * step, cx, cz, floor_sd)
             added += 1
             continue
         # the occupancy boundary (outer ends only): the extreme vertex of all edges
