@@ -476,7 +476,8 @@ def _brackets(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, hole_
             rr_ = math.sqrt(rvx * rvx + rvz * rvz)
             if abs(math.atan2(rvx, rvz) - last) * rr_ > max(2.0 * gate, 5.0 * step * rr_):
                 continue
-        if nr == -2.0 and gap <= hole_steps * step:
+        if nr == -2.0 and gap <= hole_steps * step and gate < EDGE_BREAK_MM:
+            # (with a gate wider than an edge break, as a 3 mm scanner's, a break is not seen)
             # the object's own returns go on past the run's end, off its model: an edge break the
             # design lacks (a round or a chamfer, seen down to the grazing limit, which lies within
             # r (1 - sin(max incidence)) of the wall on a round, at a chamfer's foot on it) or the
