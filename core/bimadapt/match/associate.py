@@ -12,7 +12,7 @@
    branch and bound in the window then the refinement (``workpiece_search='bnb'`` always searches).
    The refinement brackets the workpiece's edges against every other point of the profile, with the
    other objects' expected edges at the scene pose telling a nearer object's hit beyond empty rays
-   (no occlusion) from an occluder (``refine._occluded``).
+   (no occlusion) from an occluder (``brackets._occluded``).
 
 The scene's refinement brackets the edges of its runs of returns too (a gap's two edges), and its
 table scores free space negatively (``free_space``): the lateral position of a scene of flat faces
@@ -148,7 +148,7 @@ def prepare_scene(model, workpieces=None, gap_mm: float | None = None,
     prepared["no_focus"] = np.zeros((0, 2))
     for w in wps:
         prepared[("lines", w)] = PreparedModel(model[w])
-        # the other objects' expected edges: what may occlude this workpiece's edges (refine._occluded)
+        # the other objects' expected edges: what may occlude this workpiece's edges (brackets._occluded)
         prepared[("blockers", w)] = model_segments([np.asarray(pl, dtype=np.float64) for o in ids if o != w
                                                     for pl in model[o]])
     if focus is not None:

@@ -12,7 +12,11 @@ a run, with beam step d:
 - at the outer ends, the occupancy boundary (the extreme vertex of all its edges, e.g. the foot of a
   grazing wall) lies between the ray before the next foreign hit and that hit, [next - d, next];
 - when both are the same vertex (within TOL.ray_mm: the visibility cut leaves slivers of grazing
-  walls) and the next hit is adjacent, it lies in [last, next].
+  walls) and the next hit is adjacent, it lies in [last, next];
+- when the next hit is the object's own, off its model and within EDGE_BREAK_MM of the face's line
+  (an edge break the design lacks: a round, a chamfer), the return boundary lies in [far, far + d]
+  with far the last of those returns (the break's end, at the sharp edge's wall), and no occupancy
+  boundary is known.
 Each is a uniform quantisation: the vertex is held to the bracket's mid ray with variance
 (range x bracket width)^2 / 12. Range noise widens the return boundary: a last return more than
 ``edge_behind_sigmas`` behind its face may be a return of a surface beyond the edge that the model
@@ -40,6 +44,11 @@ from ._jit import njit
 _SAME_VERTEX_MM = TOL.ray_mm
 """Occupancy and return boundaries closer than this are one vertex (a visibility cut can leave a
 sliver of a grazing wall, a few 1e-4 mm long, at the edge)."""
+
+EDGE_BREAK_MM = 1.0
+"""The largest edge break (a round's radius, a chamfer's leg) the design may lack: the object's own
+returns past a face's end, off its model and within this of the face's line, are its edge's returns
+(``_own_reach``)."""
 
 
 @njit
@@ -133,6 +142,24 @@ def _next_beyond(idx, side, lab, bp, obo, oro):
                 break
             i -= 1
     return nxt, nr
+
+
+@njit
+def _own_reach(idx, side, lab, bp, obo, max_gap, px, pz, psegs, j):
+    """Bearing of the farthest of the object's own points outside the gate (label -1) that follow
+    return ``idx`` on ``side`` without a hole (``max_gap`` rad) or another object's point between,
+    and lie within EDGE_BREAK_MM of the line of face ``j`` (a round or chamfer, or the face going
+    on; deeper points are a wall turned into view, whose top is the face's end)."""
+    last = bp[idx]
+    i = idx + side
+    while (0 <= i < bp.shape[0] and lab[i] == -1 and side * (bp[i] - last) <= max_gap
+           and abs(_behind_face(psegs, j, px[i], pz[i])) <= EDGE_BREAK_MM):
+        k = np.searchsorted(obo, min(last, bp[i]))
+        if k < obo.shape[0] and obo[k] < max(last, bp[i]):
+            break  # another object's hit between them
+        last = bp[i]
+        i += side
+    return last
 
 
 @njit
@@ -353,6 +380,17 @@ def bracket_terms(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, h
             rr_ = math.sqrt(rvx * rvx + rvz * rvz)
             if abs(math.atan2(rvx, rvz) - last) * rr_ > max(2.0 * gate, 5.0 * step * rr_):
                 continue
+        if nr == -2.0 and gap <= hole_steps * step and gate < EDGE_BREAK_MM:
+            # (with a gate wider than an edge break, as a 3 mm scanner's, a break is not seen)
+            # the object's own returns go on past the run's end, off its model: an edge break the
+            # design lacks (a round or a chamfer, seen down to the grazing limit, which lies within
+            # r (1 - sin(max incidence)) of the wall on a round, at a chamfer's foot on it) or the
+            # face going on. The sharp edge's face end lies across the beam where they stop: the
+            # farthest of them is the last return; nothing is known of the occupancy boundary
+            far = _own_reach(idx, side, lab, bp, obo, hole_steps * step, px, pz, psegs, jv)
+            _bracket_term(Hs, gs, rvx, rvz, far, far + side * step, cx, cz, floor_sd)
+            added += 1
+            continue
         # the occupancy boundary (outer ends only): the extreme vertex of all edges
         ovx, ovz = rvx, rvz
         if outer:
