@@ -240,3 +240,17 @@ def test_a_models_element_boxes_are_cached_by_its_content_and_read_back_on_the_n
     moved.write_bytes(building[0].read_bytes().replace(b"FILE_NAME(", b"FILE_NAME( ", 1))
     read_ifc(moved).objects.bounds.get(next(iter(boxes)))
     assert len(calls) == len(boxes) and len(list((tmp_path / "cache" / "boxes").iterdir())) == 2
+
+
+def test_an_extrusion_without_a_direction_has_no_box_and_no_runtime_warning(tmp_path):
+    import warnings
+
+    f = open_ifc(Path(__file__).resolve().parents[2] / "ifc_samples" / "specimen_butt_joint.ifc")
+    solid = f.by_type("IfcExtrudedAreaSolid")[0]
+    element = next(e for e in f.by_type("IfcElement") if e.Representation is not None
+                   and solid in [i for r in e.Representation.Representations for i in r.Items])
+    assert element_box(element) is not None
+    solid.ExtrudedDirection = f.createIfcDirection((0.0, 0.0, 0.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert element_box(element) is None  # the kernel decides what such an item is

@@ -45,6 +45,16 @@ def _unit(v):
     return (v[0] / n, v[1] / n, v[2] / n)
 
 
+def _direction(ratios) -> np.ndarray:
+    """(3,) unit vector of an IfcDirection's ratios (2D as z = 0); Unknown for a zero or non-finite one
+    (no direction: the kernel decides what such an item is)."""
+    d = np.array((list(ratios) + [0.0, 0.0])[:3], dtype=np.float64)
+    n = float(np.linalg.norm(d))
+    if not (np.isfinite(n) and n > 0.0):
+        raise Unknown("a zero or non-finite direction")
+    return d / n
+
+
 def axis2placement(p) -> np.ndarray:
     """(4, 4) of an IfcAxis2Placement3D or 2D, file units: ifcopenshell.util.placement's, computed with
     plain floats (it is called once per element and item on loading: numpy's small-array calls dominate)."""
@@ -140,15 +150,13 @@ def item_points(item) -> np.ndarray:
     """(k, 3) points whose box bounds the representation item, in the item's coordinate system."""
     if item.is_a("IfcExtrudedAreaSolid"):
         prof = _profile_points(item.SweptArea)
-        d = np.asarray(item.ExtrudedDirection.DirectionRatios, dtype=np.float64)
-        d = d / np.linalg.norm(d) * float(item.Depth)
+        d = _direction(item.ExtrudedDirection.DirectionRatios) * float(item.Depth)
         return _apply(_a2p(item.Position), np.vstack([prof, prof + d]))
     if item.is_a("IfcRevolvedAreaSolid"):
         prof = _profile_points(item.SweptArea)
         ax = item.Axis
         o = np.array(list(ax.Location.Coordinates) + [0.0])[:3]
-        a = np.array(list(ax.Axis.DirectionRatios) + [0.0])[:3] if ax.Axis else np.array([0.0, 0.0, 1.0])
-        a = a / np.linalg.norm(a)
+        a = _direction(ax.Axis.DirectionRatios) if ax.Axis else np.array([0.0, 0.0, 1.0])
         rel = prof - o
         along = rel @ a
         r = float(np.linalg.norm(rel - np.outer(along, a), axis=1).max())
