@@ -9,7 +9,8 @@ adapt's --out either complete (plan.json, report.html, joint.csv...) or untouche
 folder or lock left beside it.
 
 ``fuzz(workdir, seconds, seed)`` runs cases until the time is up and returns the list of failures
-(empty: all held); tests/test_fuzz.py runs it briefly, scripts/fuzz_inputs.py for longer.
+(empty: all held); tests/test_fuzz.py runs a fixed set of cases (``cases=``), scripts/fuzz_inputs.py
+runs for longer.
 """
 
 from __future__ import annotations
@@ -160,9 +161,11 @@ def check(case: str, code: int, err: str, inputs: dict, out: Path | None = None,
     return ""
 
 
-def fuzz(work: Path, seconds: float, seed: int = 0, processes: int = 2, log=None) -> tuple[list[str], int]:
-    """Run seeded cases for ``seconds``; returns (failures, cases run). ``processes`` of them run as
-    real `python -m bimadapt.cli` processes (the rest in-process)."""
+def fuzz(work: Path, seconds: float, seed: int = 0, processes: int = 2, log=None,
+         cases: int | None = None) -> tuple[list[str], int]:
+    """Run seeded cases for ``seconds`` (or exactly ``cases`` of them, the same ones on every machine
+    and load); returns (failures, cases run). ``processes`` of them run as real `python -m bimadapt.cli`
+    processes (the rest in-process)."""
     from bimadapt.sense.plan import PlanOptions
     from bimadapt.sense.scenario import simulate_joint
     from bimadapt.model import load_model
@@ -178,7 +181,7 @@ def fuzz(work: Path, seconds: float, seed: int = 0, processes: int = 2, log=None
     failures, n = [], 0
     kinds = ["validate", "adapt-model", "adapt-scan", "show", "host"]
     t_end = time.monotonic() + seconds
-    while time.monotonic() < t_end or n < len(kinds):
+    while (n < cases) if cases is not None else (time.monotonic() < t_end or n < len(kinds)):
         kind = kinds[n % len(kinds)]
         case_dir = work / f"case{n:04d}"
         case_dir.mkdir()
