@@ -30,7 +30,7 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         module = item.nodeid.split("::")[0]
         defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
-        for name in item.fixturenames:
+        for name in getattr(item, "fixturenames", ()):
             fd = defs.get(name)
             # a conftest's (not pytest's own) session fixture that makes files: an expensive run
             if fd and fd[-1].scope == "session" and fd[-1].baseid and "tmp_path_factory" in fd[-1].argnames:
