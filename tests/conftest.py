@@ -18,7 +18,8 @@ def pytest_collection_modifyitems(config, items):
     """Under `pytest -n N --dist loadgroup` (make test): one worker runs a whole module, and the modules
     that share a session-scoped fixture of a conftest (tests/batch's building, tests/plugin's adapt_run)
     run on one worker, so every module- and session-scoped run is made once, as in a serial run."""
-    if config.getoption("dist", default="no") != "loadgroup":
+    # xdist's workers (which collect) see --dist as option.loadgroup; the controller as option.dist
+    if not (getattr(config.option, "loadgroup", False) or config.getoption("dist", default="no") == "loadgroup"):
         return
     parent: dict = {}
 
