@@ -50,8 +50,15 @@ class PlanErrors:
     area_true_mm2: np.ndarray
 
     def summary(self) -> dict:
-        """Means and standard deviations (NaN-aware) under the benchmark JSON's key names."""
-        m, sd = np.nanmean, np.nanstd
+        """Means and standard deviations (NaN-aware) under the benchmark JSON's key names; NaN where
+        nothing was measured (an all-NaN array, e.g. no areas given), without numpy's empty-slice warning."""
+
+        def m(a):
+            return np.nanmean(a) if (~np.isnan(a)).any() else np.nan
+
+        def sd(a):
+            return np.nanstd(a) if (~np.isnan(a)).any() else np.nan
+
         return {
             "plan_position_mean_mm": float(m(self.position_mm)), "plan_position_std_mm": float(sd(self.position_mm)),
             "plan_orientation_mean_deg": float(m(self.orientation_deg)),
