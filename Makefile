@@ -20,13 +20,13 @@ $(STAMP): pyproject.toml constraints.txt scripts/setup_system.sh core/bimadapt/v
 demo: $(STAMP)
 	$(BIN)/bimadapt demo --out out/demo
 
-# the suite on TEST_WORKERS processes (pytest-xdist); a module, and the modules sharing a session
-# fixture that makes files, stay on one worker (tests/conftest.py); TEST_WORKERS=0 runs it serially
+# the suite on TEST_WORKERS processes (pytest-xdist); each module's tests run on one worker (its
+# module-scoped runs are made once); TEST_WORKERS=0 runs it serially
 TEST_WORKERS ?= 2
 
 test: $(STAMP)
 	@bash scripts/setup_blender.sh
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup tests
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope tests
 
 samples: $(STAMP)
 	$(BIN)/python scripts/make_samples.py
