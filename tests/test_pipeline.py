@@ -142,3 +142,14 @@ def test_a_malformed_robot_pose_gets_exit_2_before_anything_is_written(left_righ
     out = tmp_path / "bad"
     assert main(["adapt", str(SPECIMEN), "--scan", str(left_right), "--out", str(out), "--robot-pose", "1,2"]) == 2
     assert "--robot-pose" in capsys.readouterr().err and not out.exists()
+
+
+def test_adapt_refuses_an_unknown_option_before_anything_runs(tmp_path):
+    from bimadapt.pipeline import AdaptOptions, adapt
+
+    with pytest.raises(TypeError, match="forse"):
+        adapt(tmp_path / "model.ifc", None, tmp_path / "scan.npz", tmp_path / "out", forse=True)
+    with pytest.raises(ValueError, match="created"):
+        adapt(tmp_path / "model.ifc", None, tmp_path / "scan.npz", tmp_path / "out",
+              options=AdaptOptions(reproducible=True))
+    assert not (tmp_path / "out").exists()

@@ -26,11 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from .frames import invert
+from .match.methods import METHODS
 
 from .sense.field import FIELD_MODELS, HELDOUT_SEEDS
 
 SPECIMENS = ("straight", "left-right", "up-down", "roll", "narrow-wide")
-METHODS = ("default", "seed-grcsm", "mrcsm", "cicp", "icp")
 MODEL_JOINTS = ("butt_square", "tee_square", "lap_square", "tee_flare", "lap_bevel", "door_casing_joint")
 """Sample models whose joints the bench perceives with the door-frame as-built (case family model/)."""
 SILENT_POSITION_MM, SILENT_WIDTH_MM = 0.25, 0.3

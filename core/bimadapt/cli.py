@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
+from . import defaults as D
 from .errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_REFUSED,
                      BimAdaptError)
 
@@ -412,6 +413,7 @@ def _cell_parser(verb: str) -> argparse.ArgumentParser:
 
 def _cmd_adapt(args) -> int:
     from . import adapt
+    from .pipeline import AdaptOptions
 
     T = sigma = None
     if args.robot_pose:
@@ -425,10 +427,11 @@ def _cmd_adapt(args) -> int:
         sigma = _floats(args.robot_sigma, 2, "--robot-sigma")
         if min(sigma) < 0:
             raise BimAdaptError(f"--robot-sigma: expected two numbers >= 0 (mm, deg), got '{args.robot_sigma}'")
-    res = adapt(args.model, args.joint, args.scan, args.out, cell_path=args.cell, force=args.force,
-                progress=None if args.json else _progress_bar("modelling"), T_site_robot=T,
-                robot_sigma_mm=sigma[0] if sigma else None, robot_sigma_deg=sigma[1] if sigma else None,
-                sensor=_sensor(args.sensor) if args.sensor else None)
+    options = AdaptOptions(force=args.force, T_site_robot=T, robot_sigma_mm=sigma[0] if sigma else None,
+                           robot_sigma_deg=sigma[1] if sigma else None,
+                           sensor=_sensor(args.sensor) if args.sensor else None)
+    res = adapt(args.model, args.joint, args.scan, args.out, cell_path=args.cell, options=options,
+                progress=None if args.json else _progress_bar("modelling"))
     for w in res.warnings:
         print(f"bimadapt: warning: {w}", file=sys.stderr)
     fp, pj = res.plan, res.perceived
@@ -440,9 +443,9 @@ def _cmd_adapt(args) -> int:
         "files": {k: [str(x) for x in v] if isinstance(v, list) else str(v) for k, v in res.files.items()},
     }
     if args.json:
-        from .pipeline import _finite
+        from .jsonvalues import json_ready
 
-        print(json.dumps(_finite(summary), indent=2))
+        print(json.dumps(json_ready(summary), indent=2))
     else:
         print(f"joint {pj.joint_id}: {summary['usable']}/{pj.n_profiles} profiles usable, {summary['waypoints']} waypoints, "
               f"{fp.length_mm:.1f} mm, {fp.volume_mm3:.0f} mm3 of filler, {fp.duration_s:.1f} s")
@@ -659,9 +662,9 @@ def build_parser() -> argparse.ArgumentParser:
     si.add_argument("--as-built", required=True, metavar="NAME|SPEC.json",
                     help="straight, left-right, up-down, roll, narrow-wide, virtual-joint, random-joint, door-frame, "
                          "or a SPEC.json")
-    si.add_argument("--sensor", default="gocator2350", metavar="NAME|SPEC.json",
+    si.add_argument("--sensor", default=D.DEFAULT_SENSOR, metavar="NAME|SPEC.json",
                     help="gocator2350 | hokuyo-urg04lx | a SPEC.json of ProfilerSpec fields (docs/scan-format.md)")
-    si.add_argument("--condition", default="ideal", choices=("ideal", "realistic"), help="ideal | realistic")
+    si.add_argument("--condition", default=D.CLI_SIMULATE_CONDITION, choices=D.CONDITIONS, help="ideal | realistic")
     si.add_argument("--seed", type=_whole_number, default=0, help="the one random seed")
     si.add_argument("--step", type=_positive_float, default=None, help="profile spacing, mm (default: the joint's metadata)")
     si.add_argument("-o", "--output", required=True, metavar="SCAN.npz")
@@ -765,7 +768,7 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("cloud", metavar="CLOUD")
     im.add_argument("--model", required=True)
     im.add_argument("--joint", required=True)
-    im.add_argument("--sensor", default="gocator2350", metavar="NAME|SPEC.json")
+    im.add_argument("--sensor", default=D.DEFAULT_SENSOR, metavar="NAME|SPEC.json")
     im.add_argument("--step", type=_positive_float, default=None, help="profile spacing, mm (default: the joint's metadata)")
     im.add_argument("--slab", type=_positive_float, default=None, help="slab thickness around each scan plane, mm (default: the step)")
     im.add_argument("--fov", action="store_true", help="keep only points inside the sensor's field of view")
@@ -798,7 +801,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     d.add_argument("--model", default=None, help="model (default: the shipped specimen)")
     d.add_argument("--joint", default=None, help="joint id (default: the model's first joint)")
-    d.add_argument("--as-built", default="left-right", help="the simulated as-built (default left-right)")
+    d.add_argument("--as-built", default=D.DEFAULT_AS_BUILT, help="the simulated as-built (default left-right)")
     d.add_argument("--json", action="store_true", help="machine-readable summary")
     d.set_defaults(func=_cmd_demo)
     return _with_help(p)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .defaults import DEFAULT_AS_BUILT, DEFAULT_SENSOR, DEMO_CONDITION
 from .errors import ModelFileError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,8 +42,8 @@ def _first_reasons(pj, n: int = 2) -> str:
     return "; ".join(f"{m} ({k})" for m, k in c.most_common(n))
 
 
-def run_demo(out_dir, model=None, joint_id=None, sensor: str = "gocator2350", as_built: str = "left-right",
-             condition: str = "realistic", seed: int = 1, progress=None) -> dict:
+def run_demo(out_dir, model=None, joint_id=None, sensor: str = DEFAULT_SENSOR, as_built: str = DEFAULT_AS_BUILT,
+             condition: str = DEMO_CONDITION, seed: int = 1, progress=None) -> dict:
     """Run the demo; returns a summary dict (``lines`` holds the human-readable summary)."""
     from .decompose.section import JointDecomposition
     from .decompose.visibility import default_line_of_sight, visible_surfaces

@@ -47,7 +47,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import EXIT_BAD_INPUT, BimAdaptError
+from .defaults import DEFAULT_AS_BUILT, DEFAULT_SENSOR  # noqa: F401 (the host's defaults: defaults.py)
+from .defaults import HOST_SIMULATE_CONDITION as DEFAULT_CONDITION
+from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, BimAdaptError
 from .tolerance import TOL
 
 PROTOCOL = "bimadapt-host"
@@ -55,10 +57,6 @@ VERSION = 1
 GEOMETRY_FORMAT = "bimadapt-geometry"
 GEOMETRY_VERSION = 1
 GEOMETRY_FILE = "geometry.json"
-EXIT_INTERNAL = 3
-DEFAULT_SENSOR = "gocator2350"
-DEFAULT_AS_BUILT = "left-right"
-DEFAULT_CONDITION = "realistic"
 
 
 class HostRequestError(BimAdaptError):
@@ -327,12 +325,13 @@ def adapt(model, joint=None, scan=None, out_dir=None, cell=None, force: bool = F
     """
     from . import adapt as run_adapt
     from . import write_text
+    from .pipeline import AdaptOptions
 
     for nm, v in (("scan", scan), ("out_dir", out_dir)):
         if v is None:
             raise ValueError(f"{nm}: required")
     spec = None if sensor is None else _sensor(sensor)
-    res = run_adapt(model, joint, scan, out_dir, cell_path=cell, force=bool(force), sensor=spec)
+    res = run_adapt(model, joint, scan, out_dir, cell_path=cell, options=AdaptOptions(force=bool(force), sensor=spec))
     scene, j = res.scene, res.joint
     krl = [str(Path(p).resolve()) for p in res.files.get("krl", [])]
     out = Path(out_dir)
@@ -743,7 +742,7 @@ def main(argv=None) -> int:
         except (OSError, BimAdaptError) as exc:
             print(f"bimadapt: error: {dst}: cannot write the response: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
-    return 0 if response.get("ok") else int(response.get("exit_code", EXIT_BAD_INPUT))
+    return EXIT_OK if response.get("ok") else int(response.get("exit_code", EXIT_BAD_INPUT))
 
 
 if __name__ == "__main__":  # pragma: no cover

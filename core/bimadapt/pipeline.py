@@ -6,6 +6,11 @@ the profiler's line of sight), the scene -> association -> per-workpiece fit, an
 For a joint whose section is uniform and whose plan keeps the sensor's pose relative to the joint, the
 expected view and its lookup tables are computed once and reused along the joint.
 
+``adapt`` runs a whole joint job: load, check (sense.provenance), perceive, plan, the gate and the
+verdicts (plan.gate), then the output set (execute.outputs). The names other code imports from here
+(sensor_of, scan_belongs_to, refusals_of, reach_of, is_adapt_output, METHODS...) are re-exported from
+their homes (docs/architecture.md).
+
 Example::
 
     import bimadapt
@@ -27,8 +32,24 @@ import numpy as np
 
 from .errors import ScanFileError
 from .decompose.expected import ExpectedView, ExpectedViews  # noqa: F401 (re-exported)
+from .execute.outputs import ADAPT_OUTPUTS, check_output_folder, is_adapt_output, write_outputs  # noqa: F401
 from .joint.perceive import PerceivedJoint, PerceptionChecks, designed_corners_in_scan_plane, perceived_joint
+from .match.methods import METHODS, UNSEEN_EDGE_PRIOR  # noqa: F401
+from .match.methods import Matcher as _Matcher
+from .match.methods import association_options as _association_options
 from .model.scene import Joint, Scene
+from .sense.provenance import STATION_MARGIN_MM, scan_belongs_to, sensor_of  # noqa: F401
+
+_LAZY = {"refusals_of": "plan.gate", "reach_of": "plan.gate", "quality_of": "plan.gate"}
+"""Names re-exported from their homes on first use (plan/ imports scipy: not for ``perceive`` alone)."""
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __package__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -55,166 +76,15 @@ class PerceptionOptions:
     hand-eye calibration), added to the perceived joint's uncertainty."""
 
 
-def sensor_of(scan, spec=None):
-    """The ProfilerSpec of a scan: ``spec`` if given (a ProfilerSpec, a preset name, a SPEC.json path
-    or a dict of fields), else the one its ``meta.sensor`` describes: the profiler's full spec, or a
-    preset's name (alone, or with fields that make a variant of the preset).
-
-    Raises SensorSpecError (naming the scan) when the scan records no sensor or an unusable one.
-    """
-    from .errors import SensorSpecError
-    from .sense.profiler import sensor_from, spec_from_dict
-
-    if spec is not None:
-        return sensor_from(spec)
-    where = scan.source or "scan"
-    recorded = scan.meta.get("sensor") or {}
-    if not recorded:
-        raise SensorSpecError(f"{where}: the scan does not record its sensor (meta.sensor is empty); "
-                              "give the sensor (--sensor NAME|SPEC.json)")
-    return spec_from_dict(recorded, where=f"{where}: meta.sensor")
-
-
-STATION_MARGIN_MM = 50.0
-"""How far beyond the designed joint's ends (mm, along the joint) a profile's scan plane may cross
-the joint's axis: a scan reaching further was not taken along this joint (or its poses are not in
-the model's frame), and ``adapt`` refuses it."""
-
-
-def scan_belongs_to(scan, joint: Joint, model_path=None) -> list[str]:
-    """Check that ``scan`` was taken of ``joint``; returns the warnings (empty: none).
-
-    Refused (ScanFileError, one line): a scan whose ``meta.joint`` records another joint; a profile
-    whose scan plane crosses the joint's axis more than STATION_MARGIN_MM beyond its 0..length_mm.
-    Warned: a scan that records no joint (taken to be of ``joint``), or another model file name.
-    """
-    where = scan.source or "scan"
-    recorded, model = scan.meta.get("joint"), scan.meta.get("model")
-    name = Path(str(model_path)).name if model_path else None
-    if recorded is not None and str(recorded) != joint.id:
-        of = f" of model {model}" if model else ""
-        raise ScanFileError(f"{where}: was taken of joint {recorded}{of}, not of joint {joint.id}"
-                            + (f" of model {name}" if name else ""))
-    warnings = []  # named by the scan's file name: a reproducible plan.json holds no folder
-    if recorded is None:
-        warnings.append(f"{Path(where).name} does not record which joint it was taken of (meta.joint); "
-                        f"it is taken to be of joint {joint.id}")
-    elif model and name and str(model) != name:
-        warnings.append(f"{Path(where).name} was recorded on model {model}, not {name} (same joint id {joint.id})")
-    if scan.n_profiles:
-        g, o = joint.direction, joint.T_world_joint[:3, 3]
-        n, e = scan.poses[:, :3, 1], scan.poses[:, :3, 3]
-        along = n @ g
-        cross = np.abs(along) > 1e-6  # the scan plane crosses the axis; else the emitter's projection
-        s = (e - o) @ g
-        s[cross] = np.einsum("pi,pi->p", e[cross] - o, n[cross]) / along[cross]
-        beyond = (s < -STATION_MARGIN_MM) | (s > joint.length_mm + STATION_MARGIN_MM)
-        if beyond.any():
-            i = int(np.argmax(beyond))
-            raise ScanFileError(f"{where}: profile {i} lies at station {s[i]:.1f} mm ({int(beyond.sum())} of "
-                                f"{scan.n_profiles} profiles beyond), outside joint {joint.id}'s 0..{joint.length_mm:g} mm "
-                                f"plus the {STATION_MARGIN_MM:g} mm margin")
-    return warnings
-
-
 def _spacing(spec, scan) -> float:
     """The profiler's point spacing (mm) at the scan's median range."""
     z = np.median(scan.points[:, 1]) if scan.n_points else spec.default_standoff_mm
     return float(spec.x_spacing_at(float(z)))
 
 
-UNSEEN_EDGE_PRIOR = (2.0, 2.0, 1.0)
-"""(mm, mm, deg): the prior that holds a tee's flange or a lap's lower plate where its own points
-leave it open (AssociationOptions.degenerate_prior)."""
-
-
-def _association_options(options: PerceptionOptions, spec, joint: Joint | None = None):
-    from .match.options import AssociationOptions
-
-    if options.association is not None:
-        return options.association
-    from .match.types import SearchWindow
-
-    base = AssociationOptions()
-    # the dissertation's windows: +-102.4 mm / +-45 deg with the Gocator (4.4), +-121.5 mm with the
-    # Hokuyo (3.6.2)
-    window = SearchWindow(121.5, 121.5, 45.0) if spec.kind == "scanning" else base.scene.window
-    # a tee's flange and a lap's lower plate show no edge near the joint by design: their far edges,
-    # or the scene, place them along their face (the lap's p1 then comes from the seam)
-    prior = UNSEEN_EDGE_PRIOR if joint is not None and joint.kind in ("tee", "lap") else None
-    return base.with_(scene=base.scene.with_(sigma_mm=spec.sigma_range_mm, window=window),
-                      refine=base.refine.with_(sigma_mm=spec.sigma_range_mm, max_incidence_deg=spec.max_incidence_deg),
-                      degenerate_prior=prior)
-
-
-METHODS = ("default", "seed-grcsm", "mrcsm", "cicp", "icp")
-
 TRACK_MIN_SCORE_RATIO = 0.8
 """A tracked scene fit (AssociationOptions.scene_track) scoring less per point than this fraction of
 the previous profile's is searched again over the whole window."""
-
-
-class _Matcher:
-    """One modelling method behind one interface: prepare(model, focus) once, fit(points) per profile.
-
-    default: branch and bound + refinement (match.associate); seed-grcsm / mrcsm: the seed-faithful
-    flow with the dissertation's settings for the sensor; cicp: clustering + ICP (seed 3.5.4.1);
-    icp: Open3D ICP of the combined model from the believed pose, then of each workpiece from there.
-    """
-
-    def __init__(self, method: str, joint: Joint, spec, assoc):
-        if method not in METHODS:
-            raise ValueError(f"method: '{method}' is not one of {', '.join(METHODS)}")
-        self.method, self.joint, self.spec, self.assoc = method, joint, spec, assoc
-        self.ids = (joint.workpiece_a, joint.workpiece_b)
-
-    def _grcsm_options(self):
-        from .match import options as O
-
-        base = O.GRCSM_CHAPTER4 if self.spec.kind == "triangulation" else O.GRCSM_VIRTUAL_JOINT
-        base = base.with_(sigma_mm=max(self.spec.sigma_range_mm, 0.0))
-        return O.mrcsm(base) if self.method == "mrcsm" else base
-
-    def prepare(self, model, focus):
-        from .match.associate import prepare_scene, prepare_scene_grcsm
-
-        self.model = model
-        if self.method == "default":
-            return prepare_scene(model, workpieces=self.ids, gap_mm=self.joint.gap_width_mm, options=self.assoc,
-                                 focus=focus)
-        if self.method in ("seed-grcsm", "mrcsm"):
-            return prepare_scene_grcsm(model, self.ids, self.joint.gap_width_mm, self._grcsm_options())
-        return model
-
-    def fit(self, prepared, points, initial=None, window=None) -> dict:
-        """{workpiece id: FitResult}. initial / window : the default method's scene search window
-        around a believed scene pose (None: the design, the whole window); ``scene_fit`` keeps the
-        default method's last scene FitResult."""
-        from .match.associate import model_profile, model_profile_grcsm
-        from .match.cicp import cicp_match
-        from .match.icp import icp_match
-        from .match.options import CicpOptions, IcpOptions
-        from .match.types import no_fit
-
-        if self.method == "default":
-            from .match.types import IDENTITY
-
-            r = model_profile(prepared, points, IDENTITY if initial is None else initial, window)
-            self.scene_fit = r.scene
-            return r.workpieces if r.ok else {w: no_fit(self.method, len(points), r.message) for w in self.ids}
-        if self.method in ("seed-grcsm", "mrcsm"):
-            r = model_profile_grcsm(prepared, points)
-            return r.workpieces if r.ok else {w: no_fit(self.method, len(points), r.message) for w in self.ids}
-        if self.method == "cicp":
-            _, comps = cicp_match(prepared, points, components=self.ids,
-                                  opts=CicpOptions(sigma_mm=max(self.spec.sigma_range_mm, 0.01)))
-            return comps
-        lines = [pl for ls in prepared.values() for pl in ls]
-        combined = icp_match(lines, points, IcpOptions())
-        if not combined.ok:
-            return {w: combined for w in self.ids}
-        near = IcpOptions(max_correspondence_mm=0.4 * self.joint.gap_width_mm)
-        return {w: icp_match(prepared[w], points, near, combined.pose) for w in self.ids}
 
 
 def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOptions = PerceptionOptions(),
@@ -317,12 +187,14 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
                    views_cast=views.casts)
 
 
-def plan(perceived: PerceivedJoint, joint: Joint, cell=None, calibrations=None):
+def plan(perceived: PerceivedJoint, joint: Joint, cell=None, calibrations=None, options=None):
     """The planning stage: the adapted plan of ``joint`` from its perceived profiles (plan/).
 
     Profiles that perception could not fit, or fitted but not well enough to fill on (uncertain
     beyond the process tolerances), are bridged when their neighbours allow it, else the plan is
     split or refused with the reason. The planner is the one of the joint's work type.
+    options : a plan.planner.FillPlanOptions (default: the planner's, with ``cell``'s speed limits
+    when a cell is given; AdaptOptions.plan after options_from_cell).
     """
     from .plan.perceived import from_perceived_joint
     from .plan.planner import plan_joint
@@ -330,12 +202,38 @@ def plan(perceived: PerceivedJoint, joint: Joint, cell=None, calibrations=None):
     kwargs = {}
     if calibrations is not None:
         kwargs["calibrations"] = calibrations
-    if cell is not None:
-        from .plan.planner import FillPlanOptions
-        from .plan.speed import SpeedLimits
-
-        kwargs["options"] = FillPlanOptions(limits=SpeedLimits.from_cell(cell))
+    if options is None and cell is not None:
+        options = _plan_options_from_cell(None, cell)
+    if options is not None:
+        kwargs["options"] = options
     return plan_joint(from_perceived_joint(perceived, flag_uncertain=True), joint, **kwargs)
+
+
+@dataclass(frozen=True)
+class AdaptOptions:
+    """How ``adapt`` runs (the entry points build one; every field has its documented default).
+
+    perception : how the modelling stage runs (PerceptionOptions).
+    plan : the planner's options (plan.planner.FillPlanOptions); None: the planner's defaults. The
+        cell's speed limits replace its ``limits`` (options_from_cell).
+    force : write the KRL pair even when the gate refuses (never a program the robot cannot reach).
+    created : the results' creation time (ISO 8601); None: now. reproducible : byte-identical
+        outputs for the same inputs (see adapt); needs ``created``.
+    sensor : the profiler (a ProfilerSpec, preset name, SPEC.json path or dict of fields); None:
+        the scan's ``meta.sensor``.
+    T_site_robot : (4, 4) the robot's pose estimate in the site model; None: identity.
+    robot_sigma_mm / robot_sigma_deg : its 1-sigma; None: the joint's expected robot uncertainty.
+    """
+
+    perception: PerceptionOptions = field(default_factory=PerceptionOptions)
+    plan: object = None
+    force: bool = False
+    created: str | None = None
+    reproducible: bool = False
+    sensor: object = None
+    T_site_robot: object = None
+    robot_sigma_mm: float | None = None
+    robot_sigma_deg: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -359,117 +257,58 @@ class AdaptResult:
         return bool(self.refusals)
 
 
-def refusals_of(perceived: PerceivedJoint, fill_plan, joint: Joint, min_coverage: float = 0.9, reach=None) -> list:
-    """Why no robot program may be written (empty: it may): a list of plan.refusal.Refusal, each with
-    its RefusalCode; the gate reads the codes, never the text.
+def _plan_options_from_cell(options, cell):
+    """FillPlanOptions ``options`` (None: the defaults) with the cell's speed limits."""
+    from .plan.planner import FillPlanOptions
+    from .plan.speed import SpeedLimits
 
-    Refused: a plan the planner refused; perception uncertainty beyond the process tolerances at a
-    planned waypoint; a gap too narrow or too wide for the nozzle at any waypoint; a scan that leaves
-    less than ``min_coverage`` of the joint's length planned; speeds beyond the robot's or the
-    dispenser's limits, where the clamped speed would deposit a fill volume outside the process
-    tolerance; a plan without a single waypoint that can be filled; a path the dispenser robot cannot
-    reach (``reach``, a bimadapt.execute.kinematics.Reachability: its ok, waypoint, axis and limit).
-    Construction deviations never refuse: adapting to them is the point.
+    return replace(options if options is not None else FillPlanOptions(), limits=SpeedLimits.from_cell(cell))
+
+
+def options_from_cell(options, cell):
+    """The cell merged into ``options``.
+
+    A PerceptionOptions: with the cell's hand-eye calibration uncertainty (cell.sensor.calibration,
+    per-axis RMS 1-sigma) added in quadrature to sensor_pose_sigma_mm / _deg; unchanged without a
+    record. An AdaptOptions: its perception so merged, and its plan options with the cell's speed
+    limits (robot and dispenser, plan.speed.SpeedLimits.from_cell).
     """
-    from .joint.perceive import UNCERTAIN
-    from .plan.refusal import Refusal, RefusalCode as R
-
-    out = []
-    if fill_plan.refused:
-        out.append(Refusal(R.PLAN_REFUSED, f"plan refused: {fill_plan.refused}"))
-    planned = np.all(np.isfinite(np.asarray(fill_plan.T_world_tool)), axis=(1, 2))
-    uncertain = planned & ((perceived.flags & UNCERTAIN) > 0) if len(perceived.flags) == len(planned) else planned & False
-    if uncertain.any():
-        out.append(Refusal(R.PERCEPTION_UNCERTAIN, f"perception uncertainty beyond the process tolerances at "
-                           f"{int(uncertain.sum())} planned waypoint(s)", np.flatnonzero(uncertain)))
-    s = np.asarray(fill_plan.stations_mm)[planned]
-    covered = float(s.max() - s.min()) / joint.length_mm if len(s) > 1 else 0.0
-    if covered < min_coverage:
-        out.append(Refusal(R.COVERAGE, f"the plan covers {100 * covered:.0f} % of the joint's {joint.length_mm:g} mm "
-                           f"(need {100 * min_coverage:.0f} %): the scan does not cover the joint"))
-    codes = tuple(fill_plan.reason_codes) or ((),) * fill_plan.n
-    for code, what in ((R.GAP_TOO_NARROW, "narrower than the fillable width"), (R.GAP_TOO_WIDE, "wider than the nozzle")):
-        at = [i for i, c in enumerate(codes) if code in c]
-        if at:
-            first = fill_plan.reasons[at[0]]
-            out.append(Refusal(code, f"infeasible: the gap is {what} at {len(at)} of {fill_plan.n} waypoint(s) "
-                               f"(first: waypoint {at[0]}, {first})", at))
-    # speeds beyond the limits: a clamped speed deposits more (or less) than planned; beyond the
-    # process tolerance on the fill volume the plan cannot be executed as intended
-    area = np.asarray(fill_plan.section_area_mm2, dtype=np.float64)
-    speed = np.asarray(fill_plan.speed_mm_s, dtype=np.float64)
-    flow = np.asarray(fill_plan.flowrate_mm3_s, dtype=np.float64)
-    good = planned & np.isfinite(area) & (area > 0) & np.isfinite(speed) & (speed > 0) & np.isfinite(flow)
-    if good.any():
-        error_pct = np.full(len(good), np.nan)
-        error_pct[good] = 100.0 * (flow[good] / (speed[good] * area[good]) - 1.0)
-        tol = joint.process.volume_pct
-        beyond = good & ~((error_pct >= tol.lower) & (error_pct <= tol.upper))
-        if beyond.any():
-            worst = float(error_pct[beyond][np.argmax(np.abs(error_pct[beyond]))])
-            out.append(Refusal(R.SPEED_LIMITS, f"infeasible: speeds beyond the limits at {int(beyond.sum())} waypoint(s): "
-                               f"the deposit would be off by up to {worst:+.0f} % (process tolerance "
-                               f"{tol.lower:g}..{tol.upper:g} %)", np.flatnonzero(beyond)))
-    if not np.asarray(fill_plan.ok, dtype=bool).any():
-        out.append(Refusal(R.NOTHING_TO_FILL, "no waypoint of the plan can be filled"))
-    if reach is not None and not reach.ok:
-        out.append(Refusal(R.UNREACHABLE, f"unreachable: {reach.message}",
-                           () if reach.waypoint is None else (reach.waypoint,)))
-    return out
-
-
-def options_from_cell(options: PerceptionOptions, cell) -> PerceptionOptions:
-    """``options`` with the cell's hand-eye calibration uncertainty (cell.sensor.calibration, per-axis
-    RMS 1-sigma) added in quadrature to sensor_pose_sigma_mm / _deg; unchanged without a record."""
-    import dataclasses
     import math
 
+    if isinstance(options, AdaptOptions):
+        return replace(options, perception=options_from_cell(options.perception, cell),
+                       plan=options.plan if cell is None else _plan_options_from_cell(options.plan, cell))
     cal = getattr(cell.sensor, "calibration", None) if cell is not None else None
     if cal is None:
         return options
-    return dataclasses.replace(
+    return replace(
         options, sensor_pose_sigma_mm=math.hypot(options.sensor_pose_sigma_mm, cal.position_sigma_mm),
         sensor_pose_sigma_deg=math.hypot(options.sensor_pose_sigma_deg, cal.orientation_sigma_deg))
 
 
-def reach_of(fill_plan, joint: Joint, cell):
-    """The reach check of ``fill_plan`` on ``cell``'s dispenser robot (None: nothing to check), with
-    the tilt the process allows: half the joint's process orientation tolerance."""
-    from .errors import CellFileError
-    from .execute.kinematics import check_reach
-
-    if cell is None or cell.dispenser is None or fill_plan.refused or not fill_plan.segments:
-        return None
-    b = joint.process.orientation_deg
-    sides = [abs(x) for x in (b.lower, b.upper) if x and np.isfinite(x)]
-    try:
-        return check_reach(fill_plan, cell, tilt_deg=0.5 * min(sides) if sides else 0.0)
-    except ValueError as e:
-        raise CellFileError(f"{cell.source or cell.name}: {e}") from None
-
-
-def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool = False, created: str | None = None,
-          options: PerceptionOptions = PerceptionOptions(), progress=None, T_site_robot=None,
-          robot_sigma_mm: float | None = None, robot_sigma_deg: float | None = None,
-          reproducible: bool = False, sensor=None) -> AdaptResult:
+def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, options=None, progress=None,
+          **fields) -> AdaptResult:
     """Model, joint and scan -> perceived joint, adapted plan, and into ``out_dir``: joint.csv,
-    plan.json, plan.csv, plan_frames.json (COMPAS), the result model (the input's format), result.3dm,
-    report.html and, unless refused (or ``force``), the KRL pair.
+    plan.json, plan.csv, plan_frames.json (COMPAS), the result model (the input's format),
+    result.3dm, report.html and, unless refused (or ``force``), the KRL pair.
 
-    T_site_robot : (4, 4) the robot's pose estimate in the site model (default identity: the scan's
-    frame is the site's); it and its 1-sigma (default: the joint's expected robot uncertainty) are
-    recorded with the results written into the models.
+    options : an AdaptOptions (None: the defaults); a PerceptionOptions is taken as its perception.
+    ``fields`` : AdaptOptions fields given by name (``force=True``), replacing those of ``options``.
+    The cell's calibration and limits are merged into it (options_from_cell) once the cell is loaded.
+
+    T_site_robot (an option): the robot's pose estimate in the site model (default identity: the
+    scan's frame is the site's); it and its 1-sigma (default: the joint's expected robot
+    uncertainty) are recorded with the results written into the models.
 
     scan_path : a .npz scan, or a profile CSV pair (which records no sensor: give ``sensor``).
-    sensor : the profiler (a ProfilerSpec, preset name, SPEC.json path or dict of fields); default
-    the scan's ``meta.sensor``; when given it is used instead.
-    The scan must belong to the joint (scan_belongs_to): refused before anything is written, and
-    its warnings are in AdaptResult.warnings, plan.json's ``warnings`` and the report.
+    sensor (an option) : the profiler; default the scan's ``meta.sensor``; when given it is used instead.
+    The scan must belong to the joint (sense.provenance.scan_belongs_to): refused before anything is
+    written, and its warnings are in AdaptResult.warnings, plan.json's ``warnings`` and the report.
 
-    reproducible : the same inputs give byte-identical files (for the batch, bimadapt.batch): no
-    wall-clock value in them (plan.json without timings_s, report.html without its timings row,
-    result.3dm with ``created`` as its revision time), the model and scan named by file name, not
-    path. Needs ``created``. The timings are still returned in AdaptResult.seconds.
+    reproducible (an option) : the same inputs give byte-identical files (for the batch,
+    bimadapt.batch): no wall-clock value in them (plan.json without timings_s, report.html without
+    its timings row, result.3dm with ``created`` as its revision time), the model and scan named by
+    file name, not path. Needs ``created``. The timings are still returned in AdaptResult.seconds.
 
     The joint is checked as ``validate`` checks it (model.validate.check_joint_in_scene) before
     anything runs. ``out_dir`` is locked for the run (a second writer gets OutputError) and its
@@ -477,61 +316,37 @@ def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, force: bool 
     complete: an error or Ctrl-C leaves the earlier run untouched, a refused run leaves no earlier
     program behind. Files there that adapt does not own (``is_adapt_output``) are kept.
     """
-    from pathlib import Path
-
     from .atomic import folder_lock
 
-    if reproducible and not created:
+    if options is None:
+        options = AdaptOptions()
+    elif isinstance(options, PerceptionOptions):
+        options = AdaptOptions(perception=options)
+    if fields:
+        unknown = sorted(set(fields) - set(AdaptOptions.__dataclass_fields__))
+        if unknown:
+            raise TypeError(f"adapt() got unexpected keyword argument(s) {', '.join(unknown)}")
+        options = replace(options, **fields)
+    if options.reproducible and not options.created:
         raise ValueError("created: reproducible outputs need a fixed created time")
 
     out = Path(out_dir)
     check_output_folder(out, model_path, scan_path, cell_path)
     with folder_lock(out):
-        return _adapt_locked(model_path, joint_id, scan_path, out, cell_path, force, created, options, progress,
-                             T_site_robot, robot_sigma_mm, robot_sigma_deg, reproducible, sensor)
+        return _adapt_locked(model_path, joint_id, scan_path, out, cell_path, options, progress)
 
 
-ADAPT_OUTPUTS = ("joint.csv", "plan.json", "plan.csv", "plan_frames.json", "result.3dm", "report.html",
-                 "issues.bcfzip")  # execute.bcf.BCF_NAME
-ADAPT_OUTPUT_SUFFIXES = (".src", ".dat", "_sps.txt", ".result.ifc", ".result.usda")  # lower case
-
-
-def is_adapt_output(name: str) -> bool:
-    """True for a file name that ``adapt`` writes (this run's or an earlier one's): adapt owns these
-    names in its output folder and replaces them all together; other files there are kept."""
-    return name in ADAPT_OUTPUTS or name.lower().endswith(ADAPT_OUTPUT_SUFFIXES)
-
-
-def check_output_folder(out, *inputs) -> None:
-    """OutputError when ``out`` is a file, or when an input would be one of adapt's outputs in it."""
-    from pathlib import Path
-
-    from .errors import OutputError
-
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: is a file, not a folder")
-    for p in inputs:
-        if p is None:
-            continue
-        p = Path(p)
-        if p.resolve().parent == out.resolve() and is_adapt_output(p.name):
-            raise OutputError(f"--out {out}: would replace the input {p} (adapt writes {p.name} there); "
-                              "choose another folder")
-
-
-def _adapt_locked(model_path, joint_id, scan_path, out, cell_path, force, created, options, progress, T_site_robot,
-                  robot_sigma_mm, robot_sigma_deg, reproducible, sensor) -> AdaptResult:
+def _adapt_locked(model_path, joint_id, scan_path, out, cell_path, options: AdaptOptions, progress) -> AdaptResult:
     """``adapt`` with the output folder locked: load, check, perceive, plan, then write the whole set
     into a staging folder that replaces ``out`` when complete (atomic.staged_folder)."""
     import datetime
-    from pathlib import Path
 
     from . import __version__
     from .atomic import staged_folder
     from .model import load_model, sensor_reach_mm
     from .model.cell import default_cell, load_cell
     from .model.validate import check_joint_in_scene
+    from .plan.gate import quality_of, reach_of, refusals_of
     from .sense.profiler import sensor_from
     from .sense.scanfile import read_any_scan, sensor_meta
 
@@ -539,7 +354,7 @@ def _adapt_locked(model_path, joint_id, scan_path, out, cell_path, force, create
     t0 = time.perf_counter()
     scene = load_model(model_path, joint_ids=[joint_id] if joint_id else None)
     joint = scene.joint(joint_id) if joint_id else scene.only_joint()
-    spec = None if sensor is None else sensor_from(sensor)
+    spec = None if options.sensor is None else sensor_from(options.sensor)
     if spec is None and str(scan_path).lower().endswith(".csv"):
         from .errors import SensorSpecError
 
@@ -560,11 +375,11 @@ def _adapt_locked(model_path, joint_id, scan_path, out, cell_path, force, create
     from .match._jit import compilations
 
     t0, compiled = time.perf_counter(), compilations()
-    pj = perceive(scene, joint, scan, spec=spec, options=options, progress=progress)
+    pj = perceive(scene, joint, scan, spec=spec, options=options.perception, progress=progress)
     t["perceive_s"] = time.perf_counter() - t0
     compiled = compilations() - compiled
     t0 = time.perf_counter()
-    fp = plan(pj, joint, cell=cell)
+    fp = plan(pj, joint, options=options.plan)
     t["plan_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     reach = reach_of(fp, joint, cell)
@@ -572,120 +387,13 @@ def _adapt_locked(model_path, joint_id, scan_path, out, cell_path, force, create
     if reach is not None and reach.ok and any(adj != (0, 0, 0) for adj in reach.adjustments):
         fp = replace(fp, T_world_tool=reach.T_world_tool)  # the turned / tilted tool frames, everywhere
     refusals = refusals_of(pj, fp, joint, reach=reach)
-    from .joint.perceive import DEVIATION
-
-    quality = {
-        "construction_tolerances_met": bool(not (pj.flags[pj.ok] & DEVIATION).any()),
-        "profiles_beyond_construction_tolerances": int(np.sum((pj.flags & DEVIATION) > 0)),
-        "width_mm": [float(np.nanmin(pj.geometry.width_opening)), float(np.nanmax(pj.geometry.width_opening))]
-        if pj.ok.any() else None,
-        "max_deviation_mm": float(np.nanmax(pj.deviation_mm[pj.ok])) if pj.ok.any() else None,
-    }
-    quality["tolerances_measured"] = bool(pj.ok.any())
-    if not pj.ok.any():
-        quality["construction_tolerances_met"] = None  # nothing measured: no verdict
-    model_name = Path(model_path).name if reproducible else str(model_path)
-    created = created or datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
+    quality = quality_of(pj)
+    model_name = Path(model_path).name if options.reproducible else str(model_path)
+    created = options.created or datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
     with staged_folder(out, owned=is_adapt_output) as stage:
-        files = _write_outputs(stage, model_path, model_name, scan_path, scene, joint, scan, cell, pj, fp, refusals,
-                               quality, force, created, reproducible, t, T_site_robot, robot_sigma_mm, robot_sigma_deg,
-                               __version__, spec, warnings, reach, compiled, cell_path)
+        files = write_outputs(stage, model_path, model_name, scan_path, scene, joint, scan, cell, pj, fp, refusals,
+                              quality, options.force, created, options.reproducible, t, options.T_site_robot,
+                              options.robot_sigma_mm, options.robot_sigma_deg, __version__, spec, warnings, reach,
+                              compiled, cell_path)
     files = {k: [out / Path(p).name for p in v] if isinstance(v, list) else out / Path(v).name for k, v in files.items()}
     return AdaptResult(pj, fp, tuple(refusals), quality, files, t, scene, joint, warnings)
-
-
-def _write_outputs(out, model_path, model_name, scan_path, scene, joint, scan, cell, pj, fp, refusals, quality, force,
-                   created, reproducible, t, T_site_robot, robot_sigma_mm, robot_sigma_deg, version, spec, warnings,
-                   reach, compiled=0, cell_path=None) -> dict:
-    """Write adapt's whole output set into the (staging) folder ``out``; returns {key: path(s)}."""
-    import json
-    from pathlib import Path
-
-    from .atomic import write_text
-    from .execute.export import write_compas_frames, write_plan_csv
-    from .execute.krl import write_krl
-    from .plan.planner import write_joint_table
-
-    ok = np.asarray(fp.ok, dtype=bool)
-    codes = tuple(fp.reason_codes) or ((),) * fp.n
-    files = {"joint.csv": write_joint_table(fp, out / "joint.csv"),
-             "plan.csv": write_plan_csv(fp, out / "plan.csv"),
-             "plan_frames.json": write_compas_frames(fp, out / "plan_frames.json")}
-    if not refusals or force:
-        # never a program the robot cannot reach, even when forced
-        if not fp.refused and (reach is None or reach.ok):
-            verdicts = []
-            if quality["construction_tolerances_met"] is False:
-                verdicts.append(f"construction tolerances NOT met at {quality['profiles_beyond_construction_tolerances']} "
-                                f"profile(s) (max deviation {quality['max_deviation_mm'] or 0:.2f} mm)")
-            verdicts += [f"FORCED past a refusal: {r}" for r in refusals]
-            if reach is not None:
-                verdicts += [f"segment {i + 1}: tool turned {a:g} deg about the nozzle axis, tilted {x:g} / {z:g} deg "
-                             "to reach it" for i, (a, x, z) in enumerate(reach.adjustments) if (a, x, z) != (0, 0, 0)]
-            files["krl"] = write_krl(fp, cell, out, model=model_name, created=created, reach=reach,
-                                     verdicts=verdicts)
-    # the results written back into a new model (never the input), matching its format, and .3dm
-    from .execute.rhino import write_3dm
-    from .execute.writeback import write_ifc_result, write_usd_result
-    from .model import model_format
-
-    stem = Path(model_path).stem
-    robot = dict(T_site_robot=T_site_robot, robot_sigma_mm=robot_sigma_mm, robot_sigma_deg=robot_sigma_deg)
-    if model_format(model_path) == "ifc":
-        files["model"] = write_ifc_result(model_path, out / f"{stem}.result.ifc", scene, joint, pj, fp, **robot)
-    else:
-        files["model"] = write_usd_result(model_path, out / f"{stem}.result.usda", scene, joint, pj, fp, **robot)
-    files["result.3dm"] = write_3dm(scene, joint, pj, fp, out / "result.3dm", **robot,
-                                    **({"created": created} if reproducible else {}))
-    # a BCF issue (docs/writeback.md) when the joint was refused or its as-built is beyond the construction tolerances
-    from .execute.bcf import BCF_NAME, joint_issue, write_bcf
-
-    path = np.array([[r["x_mm"], r["y_mm"], r["z_mm"]] for r in fp.table_rows() if r["ok"]], dtype=np.float64).reshape(-1, 3)
-    if T_site_robot is not None and len(path):
-        path = path @ np.asarray(T_site_robot, dtype=np.float64)[:3, :3].T + np.asarray(T_site_robot, dtype=np.float64)[:3, 3]
-    issue = joint_issue(scene, joint, refusals=refusals, quality=quality, created=created,
-                        model_name=Path(model_path).name, perceived_path_mm=path)
-    if issue is not None:
-        files["bcf"] = write_bcf(out / BCF_NAME, [issue], project=Path(model_path).name)
-    from .report import write_report
-
-    files["report.html"], files["plan.json"] = out / "report.html", out / "plan.json"  # written next
-    name = (lambda p: Path(p).name) if reproducible else str
-    write_report(out / "report.html", model=model_name, joint=joint, scan=scan, perceived=pj, fill_plan=fp,
-                 refusals=refusals, quality=quality, timings=None if reproducible else t, warnings=warnings,
-                 reach=reach, forced=bool(force and refusals), scene=scene, scan_file=name(scan_path),
-                 cell_file=name(cell_path) if cell_path else None,
-                 outputs=[Path(p).name for v in files.values() for p in (v if isinstance(v, list) else [v])],
-                 compiled=0 if reproducible else compiled)
-    summary = {
-        "format": "bimadapt-plan", "version": 1, "bimadapt": version, "created": created,
-        "model": model_name, "joint": joint.id, "scan": Path(scan_path).name if reproducible else str(scan_path),
-        "work_type": joint.fill.work_type,
-        "profiles": pj.n_profiles, "profiles_usable": int(pj.ok.sum()), "waypoints_planned": int(ok.sum()),
-        "length_mm": fp.length_mm, "volume_mm3": fp.volume_mm3, "mass_g": fp.mass_g, "duration_s": fp.duration_s,
-        "sensor": spec.name, "warnings": list(warnings),
-        "refused": bool(refusals), "refusals": [str(r) for r in refusals],
-        "refusal_codes": [r.code.value for r in refusals], "forced": bool(force and refusals),
-        "quality": quality, **({} if reproducible else {"timings_s": t}),
-        "waypoints": [{"s_mm": r["s_mm"], "x_mm": r["x_mm"], "y_mm": r["y_mm"], "z_mm": r["z_mm"],
-                       "speed_mm_s": r["speed_mm_s"], "area_mm2": r["area_mm2"], "ok": r["ok"], "reason": r["reason"],
-                       "reason_codes": [c.value for c in codes[r["profile"]]]}
-                      for r in fp.table_rows()],
-    }
-    files["plan.json"] = write_text(out / "plan.json", json.dumps(_finite(summary), indent=1, allow_nan=False) + "\n")
-    return files
-
-
-def _finite(v):
-    """JSON-ready: NaN and inf become null, numpy scalars plain numbers, paths strings."""
-    import math
-
-    if isinstance(v, dict):
-        return {k: _finite(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_finite(x) for x in v]
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    return v

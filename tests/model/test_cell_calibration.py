@@ -86,3 +86,18 @@ def test_a_tool_calibration_record_is_read_written_back_and_checked(tmp_path):
     (tmp_path / "bad.toml").write_text(bad, encoding="utf-8")
     with pytest.raises(CellFileError, match="robots.dispenser_arm.tool_calibration.sigma_mm"):
         load_cell(tmp_path / "bad.toml")
+
+
+def test_adapts_options_take_the_cells_calibration_and_speed_limits():
+    from bimadapt.pipeline import AdaptOptions
+    from bimadapt.plan.planner import FillPlanOptions
+    from bimadapt.plan.speed import SpeedLimits
+
+    cal = SensorCalibration("m", "sphere:d=50", "2026-12-21", 30, 0.07, 13.0, (0.03, 0.04, 0.0), (0.01, 0.0, 0.0))
+    cell = default_cell()
+    cell = dataclasses.replace(cell, sensor=dataclasses.replace(cell.sensor, calibration=cal))
+    merged = options_from_cell(AdaptOptions(force=True, plan=FillPlanOptions(min_gap_width_mm=1.5)), cell)
+    assert merged.perception == options_from_cell(PerceptionOptions(), cell) != PerceptionOptions()
+    assert merged.plan.limits == SpeedLimits.from_cell(cell) != FillPlanOptions().limits
+    assert merged.plan.min_gap_width_mm == 1.5 and merged.force  # what was asked is kept
+    assert options_from_cell(AdaptOptions(), None) == AdaptOptions()

@@ -224,7 +224,8 @@ def run_job(job: Job) -> dict:
     'refused' or 'failed' with the one-line error, the verdicts, the fill volume and the timings.
     """
     from ..atomic import write_text
-    from ..pipeline import _finite, adapt
+    from ..jsonvalues import json_ready as _finite
+    from ..pipeline import AdaptOptions, adapt
 
     t0, c0 = time.perf_counter(), time.process_time()
     out = Path(job.out_dir)
@@ -238,8 +239,8 @@ def run_job(job: Job) -> dict:
         stage = _new_staging(out.parent, job.folder)
         work = stage / job.folder
         ta = time.perf_counter()
-        res = adapt(job.model, job.joint_id, job.scan, work, cell_path=job.cell, force=job.force, created=job.created,
-                    reproducible=True)
+        res = adapt(job.model, job.joint_id, job.scan, work, cell_path=job.cell,
+                    options=AdaptOptions(force=job.force, created=job.created, reproducible=True))
         t1 = time.perf_counter()
         fp, pj = res.plan, res.perceived
         result = {

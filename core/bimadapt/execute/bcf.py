@@ -197,7 +197,7 @@ def joint_issue(scene, joint, *, refusals, quality: dict, created: str, perceive
                 model_name: str = "") -> JointIssue | None:
     """The BCF topic of ``joint`` after ``adapt`` (None when there is nothing to report: see needs_issue).
 
-    refusals: the reasons no program may run (pipeline.refusals_of); quality: adapt's quality dict
+    refusals: the reasons no program may run (plan.gate.refusals_of); quality: adapt's quality dict
     (construction_tolerances_met, profiles_beyond_construction_tolerances, width_mm, max_deviation_mm).
     """
     if not needs_issue(refusals, quality):

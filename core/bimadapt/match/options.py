@@ -12,6 +12,14 @@ from dataclasses import dataclass, field, replace
 
 from .types import SearchWindow
 
+# The dissertation's search windows (half-widths around the believed pose).
+WINDOW_HOKUYO = SearchWindow(121.5, 121.5, 45.0)
+"""Seed 3.6.2: +-121.5 mm and +-45 deg, the joint experiments with the Hokuyo."""
+WINDOW_GOCATOR = SearchWindow(102.4, 102.4, 45.0)
+"""Seed 4.4: +-102.4 mm and +-45 deg, the specimens with the Gocator."""
+WINDOW_ARBITRARY_OBJECT = SearchWindow(364.5, 364.5, 45.0)
+"""Seed 3.6.1.1: +-364.5 mm and +-45 deg, the arbitrary object."""
+
 
 @dataclass(frozen=True)
 class GrcsmOptions:
@@ -30,7 +38,7 @@ class GrcsmOptions:
     tol_x_mm: float = 0.5
     tol_z_mm: float = 0.5
     tol_theta_deg: float = 0.3
-    window: SearchWindow = field(default_factory=lambda: SearchWindow(121.5, 121.5, 45.0))
+    window: SearchWindow = WINDOW_HOKUYO
     sigma_mm: float = 3.0
     max_levels: int | None = None
     max_entries: int = 5_000_000
@@ -54,7 +62,7 @@ class BnbOptions:
 
     cell_mm: float = 1.0
     blur_min_cells: float = 1.0
-    window: SearchWindow = field(default_factory=lambda: SearchWindow(102.4, 102.4, 45.0))
+    window: SearchWindow = WINDOW_GOCATOR
     sigma_mm: float = 0.02
     angle_step_deg: float | None = None
     max_nodes: int = 20_000_000
@@ -208,15 +216,15 @@ class AssociationOptions:
 
 # The dissertation's settings per experiment.
 GRCSM_ARBITRARY_OBJECT = GrcsmOptions(tests_per_level=4, tol_x_mm=0.5, tol_z_mm=0.5, tol_theta_deg=0.1,
-                                      window=SearchWindow(364.5, 364.5, 45.0), sigma_mm=3.0)
+                                      window=WINDOW_ARBITRARY_OBJECT, sigma_mm=3.0)
 """Seed 3.6.1.1: s = 4, tolerances +-0.5 mm and +-0.1 deg, windows +-364.5 mm and +-45 deg, sigma 3 mm."""
 GRCSM_VIRTUAL_JOINT = GrcsmOptions(tests_per_level=3, tol_x_mm=0.5, tol_z_mm=0.5, tol_theta_deg=0.3,
-                                   window=SearchWindow(121.5, 121.5, 45.0), sigma_mm=3.0)
+                                   window=WINDOW_HOKUYO, sigma_mm=3.0)
 """Seed 3.6.2.1: s = 3, tolerances +-0.5 mm and +-0.3 deg, windows +-121.5 mm and +-45 deg."""
 GRCSM_PHYSICAL_JOINT = GRCSM_VIRTUAL_JOINT.with_(window=SearchWindow(120.0, 120.0, 45.0))
 """Seed 3.6.2.3: as the virtual joint with windows +-120 mm."""
 GRCSM_CHAPTER4 = GrcsmOptions(tests_per_level=3, tol_x_mm=0.5, tol_z_mm=0.5, tol_theta_deg=0.3,
-                              window=SearchWindow(102.4, 102.4, 45.0), sigma_mm=0.02)
+                              window=WINDOW_GOCATOR, sigma_mm=0.02)
 """Seed 4.4: windows +-102.4 mm and +-45 deg (the text gives no tolerances for chapter 4; those of the
 joint experiments are used), Gocator sigma 0.02 mm."""
 
@@ -228,9 +236,9 @@ def mrcsm(opts: GrcsmOptions) -> GrcsmOptions:
 
 BNB_CHAPTER4 = BnbOptions()
 """Default matcher for the Gocator specimens: 1 mm cells, windows +-102.4 mm and +-45 deg."""
-BNB_HOKUYO = BnbOptions(cell_mm=2.0, sigma_mm=3.0, window=SearchWindow(121.5, 121.5, 45.0))
+BNB_HOKUYO = BnbOptions(cell_mm=2.0, sigma_mm=3.0, window=WINDOW_HOKUYO)
 """Default matcher for the Hokuyo joint experiments (sigma 3 mm)."""
-BNB_ARBITRARY_OBJECT = BnbOptions(cell_mm=2.0, sigma_mm=3.0, window=SearchWindow(364.5, 364.5, 45.0))
+BNB_ARBITRARY_OBJECT = BnbOptions(cell_mm=2.0, sigma_mm=3.0, window=WINDOW_ARBITRARY_OBJECT)
 """Default matcher for the arbitrary object's windows."""
 
 PRESETS = {

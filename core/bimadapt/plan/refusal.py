@@ -1,7 +1,7 @@
 """Why no robot program may be written: typed refusal codes, never matched by text.
 
 The planner marks each waypoint that cannot be filled with the codes of why
-(``FillPlan.reason_codes``), and ``bimadapt.pipeline.refusals_of`` turns the plan and the perceived
+(``FillPlan.reason_codes``), and ``bimadapt.plan.gate.refusals_of`` turns the plan and the perceived
 joint into ``Refusal`` values. The gate (no KRL) decides on the codes alone; the message is for people.
 A new check is one member of ``RefusalCode`` plus the test that raises it.
 

@@ -1,0 +1,28 @@
+"""Each entry point's defaults, defined once (the CLI, the host protocol, the demo).
+
+They differ on purpose where the entry points serve different users, documented here:
+
+- ``bimadapt simulate`` (CLI_SIMULATE_CONDITION, 'ideal': sensor noise only) makes the reproducible
+  test scans of the README and the tests; the host protocol's ``simulate`` and the demo
+  (HOST_SIMULATE_CONDITION, DEMO_CONDITION, 'realistic': robot and hand-eye errors too) show a CAD
+  user what a real cell would deliver.
+- Every simulation defaults to the Gocator 2350 (DEFAULT_SENSOR), the profiler of the seed's
+  chapter 4 specimens; ``adapt`` itself has no default sensor: it takes the scan's ``meta.sensor``.
+- The host's ``simulate`` and the demo simulate the left-right specimen (DEFAULT_AS_BUILT); the
+  CLI's ``simulate`` needs ``--as-built``, its ``demo`` takes this default.
+"""
+
+from __future__ import annotations
+
+DEFAULT_SENSOR = "gocator2350"
+"""The profiler a simulation assumes when none is given (sense.profiler preset)."""
+DEFAULT_AS_BUILT = "left-right"
+"""The as-built the host's simulate and the demo generate when none is given (sense.asbuilt)."""
+CLI_SIMULATE_CONDITION = "ideal"
+"""``bimadapt simulate --condition``: sensor noise only, for reproducible test scans."""
+HOST_SIMULATE_CONDITION = "realistic"
+"""The host protocol's ``simulate`` condition: what a real cell would deliver."""
+DEMO_CONDITION = "realistic"
+"""``bimadapt demo`` / demo.run_demo: as the host's."""
+CONDITIONS = ("ideal", "realistic")
+"""The simulation conditions (sense.simulate.IDEAL / REALISTIC)."""
