@@ -159,6 +159,31 @@ def test_exporting_the_krl_under_another_name_rewrites_the_same_path(adapted, tm
     assert open(new, encoding="ascii").read() == open(old, encoding="ascii").read().replace(stem, "FILL1")
 
 
+def test_exporting_under_another_name_reads_the_saved_plan_and_perceives_nothing(adapted, tmp_path, monkeypatch):
+    import bimadapt.pipeline as PL
+    import bimadapt.sense.scanfile as SF
+    from bimadapt.plan.store import load_plan
+
+    def refuse(*a, **k):
+        raise AssertionError("export_krl must not read the scan or perceive again")
+
+    for mod, name in ((PL, "perceive"), (PL, "plan"), (SF, "read_any_scan"), (SF, "read_scan")):
+        monkeypatch.setattr(mod, name, refuse)
+    _, _, geo = adapted
+    out_dir = Path(geo["files"]["geometry"]).parent
+    assert load_plan(out_dir / "plan.npz").n == len(_plan_csv(geo["files"]["joint_csv"]))
+    r = H.run(req("export_krl", out_dir=str(out_dir), target_dir=str(tmp_path), name="FILL2"))
+    assert r["ok"], r
+    assert "DEF FILL2" in open(r["src"], encoding="ascii").read()
+    saved = out_dir / "plan.npz"
+    saved.rename(tmp_path / "away.npz")  # an output folder without its saved plan
+    try:
+        r = H.run(req("export_krl", out_dir=str(out_dir), target_dir=str(tmp_path / "k"), name="FILL3"))
+    finally:
+        (tmp_path / "away.npz").rename(saved)
+    assert not r["ok"] and r["exit_code"] == 2 and "plan.npz: no saved plan" in r["error"]
+
+
 def test_a_refused_plan_has_no_program_to_export(tmp_path):
     # a profile every 10 mm leaves the planned path short of 90 % of the joint: refused
     sim = H.run(req("simulate", model=str(MODEL), out=str(tmp_path / "s.npz"), step_mm=10.0, seed=1))

@@ -18,7 +18,7 @@ is the site frame when the robot's pose estimate is identity):
 - ``adapt(model, joint, scan, out_dir, ...)``: ``bimadapt.adapt`` and the result geometry
   (Design, AsPerceived, Toolpath; the tool frames of eq 4.39), also written to OUT_DIR/geometry.json;
 - ``export_krl(out_dir, target_dir, name)``: the KRL program of an adapt output, copied (or, under
-  another name, written afresh from the same inputs).
+  another name, written afresh from the plan adapt saved and the same cell).
 
 ``run(request)`` dispatches one request dict and never raises: user errors (BimAdaptError, a bad
 argument) become ``{"ok": false, "error": ..., "exit_code": 2}``, anything else exit code 3.
@@ -361,14 +361,14 @@ def export_krl(out_dir, target_dir, name=None) -> dict:
     """The KRL program of an adapt output ``out_dir`` into ``target_dir``.
 
     name : the program name; None (or the name adapt gave it) copies the written files; another name
-    writes the program afresh from the same inputs (model, scan, cell: perceived and planned again,
-    with the plan's creation time). Returns {"src", "dat", "files": [every .src/.dat written]}.
+    writes the program afresh from the plan adapt saved (OUT_DIR/plan.npz, plan.store) and the same
+    cell, with the plan's creation time: nothing is perceived again. Returns {"src", "dat",
+    "files": [every .src/.dat written]}.
     A refused plan has no program unless adapt ran with force: HostRequestError.
     """
-    from . import default_cell, load_cell, load_model, write_krl
-    from .sense.scanfile import read_any_scan
-    from .pipeline import perceive, plan
+    from . import default_cell, load_cell, write_krl
     from .atomic import write_bytes
+    from .plan.store import PLAN_FILE, load_plan
 
     out = Path(out_dir)
     geo = _read_json(out / GEOMETRY_FILE, GEOMETRY_FILE)
@@ -395,12 +395,8 @@ def export_krl(out_dir, target_dir, name=None) -> dict:
     else:
         inp = geo.get("inputs") or {}
         meta = _read_json(out / "plan.json", "plan.json")
-        scene = load_model(inp["model"])
-        j = scene.joint(inp["joint"])
         cell = load_cell(inp["cell"]) if inp.get("cell") else default_cell()
-        sensor = inp.get("sensor")
-        scan = read_any_scan(inp["scan"], sensor=sensor)
-        fp = plan(perceive(scene, j, scan, spec=sensor), j, cell=cell)
+        fp = load_plan(out / PLAN_FILE)  # OutputError (exit 2) naming it when missing
         try:
             written = write_krl(fp, cell, target, name=name, model=str(meta.get("model", inp["model"])),
                                 created=str(meta.get("created", "")))

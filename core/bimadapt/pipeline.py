@@ -289,8 +289,9 @@ def options_from_cell(options, cell):
 def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, options=None, progress=None,
           **fields) -> AdaptResult:
     """Model, joint and scan -> perceived joint, adapted plan, and into ``out_dir``: joint.csv,
-    plan.json, plan.csv, plan_frames.json (COMPAS), the result model (the input's format),
-    result.3dm, report.html and, unless refused (or ``force``), the KRL pair.
+    plan.json, plan.csv, plan_frames.json (COMPAS), plan.npz (the plan, plan.store), the result
+    model (the input's format), result.3dm, report.html and, unless refused (or ``force``), the KRL
+    pair.
 
     options : an AdaptOptions (None: the defaults); a PerceptionOptions is taken as its perception.
     ``fields`` : AdaptOptions fields given by name (``force=True``), replacing those of ``options``.

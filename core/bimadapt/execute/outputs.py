@@ -3,7 +3,8 @@
 ``adapt`` (bimadapt.pipeline) writes the set into a staging folder (atomic.staged_folder) that
 replaces its ``--out`` folder when complete; :func:`is_adapt_output` names what it owns there (other
 files are kept), :func:`check_output_folder` refuses a folder that would swallow an input, and
-:func:`write_outputs` writes joint.csv, plan.csv, plan_frames.json, the KRL pair (unless refused), the result model, result.3dm, the BCF issue,
+:func:`write_outputs` writes joint.csv, plan.csv, plan_frames.json, plan.npz (the plan, for writing
+the program again), the KRL pair (unless refused), the result model, result.3dm, the BCF issue,
 report.html and plan.json.
 """
 
@@ -15,7 +16,7 @@ from ..jsonvalues import json_ready
 
 
 ADAPT_OUTPUTS = ("joint.csv", "plan.json", "plan.csv", "plan_frames.json", "result.3dm", "report.html",
-                 "issues.bcfzip")  # execute.bcf.BCF_NAME
+                 "issues.bcfzip", "plan.npz")  # execute.bcf.BCF_NAME, plan.store.PLAN_FILE
 
 
 ADAPT_OUTPUT_SUFFIXES = (".src", ".dat", "_sps.txt", ".result.ifc", ".result.usda")  # lower case
@@ -56,12 +57,14 @@ def write_outputs(out, model_path, model_name, scan_path, scene, joint, scan, ce
     from .export import write_compas_frames, write_plan_csv
     from .krl import write_krl
     from ..plan.planner import write_joint_table
+    from ..plan.store import PLAN_FILE, save_plan
 
     ok = np.asarray(fp.ok, dtype=bool)
     codes = tuple(fp.reason_codes) or ((),) * fp.n
     files = {"joint.csv": write_joint_table(fp, out / "joint.csv"),
              "plan.csv": write_plan_csv(fp, out / "plan.csv"),
-             "plan_frames.json": write_compas_frames(fp, out / "plan_frames.json")}
+             "plan_frames.json": write_compas_frames(fp, out / "plan_frames.json"),
+             PLAN_FILE: save_plan(fp, out / PLAN_FILE)}
     if not refusals or force:
         # never a program the robot cannot reach, even when forced
         if not fp.refused and (reach is None or reach.ok):
