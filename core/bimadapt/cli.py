@@ -443,7 +443,7 @@ def _cmd_adapt(args) -> int:
         "files": {k: [str(x) for x in v] if isinstance(v, list) else str(v) for k, v in res.files.items()},
     }
     if args.json:
-        from .jsonvalues import json_ready
+        from .jsonio import json_ready
 
         print(json.dumps(json_ready(summary), indent=2))
     else:

@@ -1,4 +1,5 @@
-"""Reading a JSON file whose faults are the user's: the one home of the try/except every reader needs.
+"""JSON in and out: reading a JSON file whose faults are the user's (the one home of the try/except
+every reader needs), and the values ``json.dumps(..., allow_nan=False)`` can write (:func:`json_ready`).
 
 A missing file (or a folder where a file should be), one that cannot be read, bytes that are not
 UTF-8 and text that is not JSON each become the caller's own BimAdaptError subclass, with the
@@ -42,3 +43,27 @@ def read_json(path, error: type[Exception], *, missing: str = "{path}: no such f
     if not_object is not None and not isinstance(value, dict):
         raise error(_say(not_object, path))
     return value
+
+
+def json_ready(v):
+    """``v`` with NaN and inf as None, numpy floats and integers as plain numbers, tuples as lists
+    (recursively through dicts, lists and tuples); anything else unchanged (plan.json, the batch
+    summary, ``--json`` output).
+
+    >>> import numpy as np
+    >>> json_ready({"w": [np.float64(2.5), float("nan")], "n": np.int64(3)})
+    {'w': [2.5, None], 'n': 3}
+    """
+    import math
+
+    import numpy as np
+
+    if isinstance(v, dict):
+        return {k: json_ready(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_ready(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v

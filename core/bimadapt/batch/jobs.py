@@ -224,7 +224,7 @@ def run_job(job: Job) -> dict:
     'refused' or 'failed' with the one-line error, the verdicts, the fill volume and the timings.
     """
     from ..atomic import write_text
-    from ..jsonvalues import json_ready as _finite
+    from ..jsonio import json_ready as _finite
     from ..pipeline import AdaptOptions, adapt
 
     t0, c0 = time.perf_counter(), time.process_time()

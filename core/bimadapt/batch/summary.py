@@ -98,7 +98,7 @@ def write_summary(out_dir, rows, *, wall_s: float, engine: str, ran: int, reused
     """Write OUT/batch_summary.csv and .json (atomically); returns the BatchSummary."""
     from .. import __version__
     from ..atomic import write_text
-    from ..jsonvalues import json_ready as _finite
+    from ..jsonio import json_ready as _finite
 
     out = Path(out_dir)
     rows = tuple(normal_row(r) for r in rows)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jsonvalues import json_ready
+from ..jsonio import json_ready
 
 
 ADAPT_OUTPUTS = ("joint.csv", "plan.json", "plan.csv", "plan_frames.json", "result.3dm", "report.html",
