@@ -43,13 +43,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import AsBuiltSpecError, GeometryError
-from ..frames import check_pose, frame_from_axes, invert, make_pose, pose_from_xyzabc, pose_to_xyzabc, rot_y, rot_z, transform_points
-from ..geometry.inplane import rot2_batch
-from ..geometry.mesh import loft  # noqa: F401 (re-exported: sense.field and the tests loft through here)
-from ..joint.profile import profile_geometry
-from ..limits import LIMITS, check_count
-from ..tolerance import TOL
+from ...errors import AsBuiltSpecError, GeometryError
+from ...frames import check_pose, frame_from_axes, invert, make_pose, pose_from_xyzabc, pose_to_xyzabc, rot_y, rot_z, transform_points
+from ...geometry.inplane import rot2_batch
+from ...geometry.mesh import loft  # noqa: F401 (re-exported: sense.field and the tests loft through here)
+from ...joint.profile import profile_geometry
+from ...limits import LIMITS, check_count
+from ...tolerance import TOL
 
 
 
@@ -365,7 +365,7 @@ class AsBuilt:
 
     def save(self, folder, name: str | None = None) -> tuple[Path, Path]:
         """Write NAME.truth.json and NAME.meshes.npz (vertices/<id>, faces/<id>) into ``folder``."""
-        from ..atomic import atomic_path, write_text
+        from ...atomic import atomic_path, write_text
 
         name = name or self.name
         folder = Path(folder)
@@ -959,7 +959,7 @@ def door_frame(
         roles[k] = "workpiece" if k in (a_id, b_id) else "background"
     corners = np.stack([world[a_id][:, ia[0]], world[a_id][:, ia[1]], world[b_id][:, ib[0]], world[b_id][:, ib[1]]], axis=1)
     if kind == "lap":
-        from .field import lap_seam_truth
+        from ..field import lap_seam_truth
 
         corners = lap_seam_truth(corners)
     return AsBuilt(
@@ -1221,7 +1221,7 @@ def _field_joint(sections: dict, T_world_joint, design_corners, a_id: str, b_id:
                  kind: str = "butt", seed: int = 1000, step_mm: float = 1.0, n_profiles: int = 101,
                  artifacts: bool = True) -> AsBuilt:
     """The field family (bimadapt.sense.field.field_joint): every deviation at once."""
-    from .field import field_joint
+    from ..field import field_joint
 
     return field_joint(sections, T_world_joint, design_corners, a_id, b_id, length_mm, kind=kind, seed=seed,
                        step_mm=step_mm, n_profiles=n_profiles, artifacts=artifacts)
@@ -1290,7 +1290,7 @@ def _call(fn, params: dict, where: str):
 
 def read_spec(path) -> dict:
     """The JSON object of a SPEC.json file; AsBuiltSpecError naming the file otherwise."""
-    from ..jsonio import read_json
+    from ...jsonio import read_json
 
     return read_json(path, AsBuiltSpecError, missing="{path}: no such file",
                      unreadable="{path}: not a readable JSON spec ({exc})", not_object="{path}: the spec must be a JSON object")
