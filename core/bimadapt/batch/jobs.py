@@ -51,6 +51,8 @@ import uuid
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..disk_cache import file_digest
+
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = "bimadapt-batch-job"
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]")
@@ -113,13 +115,7 @@ def find_scan(scans_dir, model_folder: str, joint_folder: str) -> Path | None:
     return None
 
 
-def sha256_file(path, chunk: int = 1 << 20) -> str:
-    """Hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(chunk), b""):
-            h.update(block)
-    return h.hexdigest()
+sha256_file = file_digest  # hex SHA-256 of a file's bytes (one home: disk_cache)
 
 
 def job_hash(*, version: str, model_sha256: str, model_name: str, scan_sha256: str, scan_name: str,
