@@ -147,6 +147,25 @@ def test_exporting_the_krl_copies_the_program(adapted, tmp_path):
     assert len(r["files"]) == len(geo["files"]["krl"])
 
 
+@pytest.mark.parametrize("listed", ["secret.txt", "../outside.src", "ABS"])
+def test_export_copies_only_the_programs_of_its_own_output_folder(adapted, tmp_path, listed):
+    import json
+    import shutil
+
+    _, _, geo = adapted
+    out = tmp_path / "out"
+    shutil.copytree(Path(geo["files"]["geometry"]).parent, out)
+    outside = tmp_path / "outside.src"
+    outside.write_text("not a program of this folder")
+    (out / "secret.txt").write_text("secret")
+    g = json.loads((out / "geometry.json").read_text())
+    g["files"]["krl"] = [str(outside) if listed == "ABS" else listed] + [str(out / Path(p).name) for p in g["files"]["krl"]]
+    (out / "geometry.json").write_text(json.dumps(g))
+    r = H.run(req("export_krl", out_dir=str(out), target_dir=str(tmp_path / "robot")))
+    assert not r["ok"] and r["exit_code"] == 2 and "is not a program file of this output folder" in r["error"]
+    assert not (tmp_path / "robot").exists() or not any((tmp_path / "robot").iterdir())
+
+
 def test_exporting_the_krl_under_another_name_rewrites_the_same_path(adapted, tmp_path):
     _, _, geo = adapted
     out_dir = geo["files"]["geometry"].rsplit("/", 1)[0]

@@ -357,6 +357,20 @@ def _read_json(path: Path, what: str) -> dict:
                      unreadable=f"{{path}}: not a readable {what}: {{exc}}")
 
 
+KRL_SUFFIXES = (".src", ".dat", "_sps.txt")  # lower case: the program set write_krl writes
+
+
+def _krl_in(out: Path, listed) -> Path:
+    """A KRL file that geometry.json lists, confined to the adapt output folder ``out`` it describes:
+    a .src, .dat or NAME_SPS.txt directly in it. HostRequestError otherwise, so an edited
+    geometry.json cannot make export copy another file."""
+    p = Path(str(listed))
+    p = p if p.is_absolute() else out / p
+    if not p.name.lower().endswith(KRL_SUFFIXES) or p.resolve().parent != out.resolve():
+        raise HostRequestError(f"{out / GEOMETRY_FILE}: KRL file {listed} is not a program file of this output folder")
+    return p
+
+
 def export_krl(out_dir, target_dir, name=None) -> dict:
     """The KRL program of an adapt output ``out_dir`` into ``target_dir``.
 
@@ -373,7 +387,7 @@ def export_krl(out_dir, target_dir, name=None) -> dict:
     out = Path(out_dir)
     geo = _read_json(out / GEOMETRY_FILE, GEOMETRY_FILE)
     files = geo.get("files") or {}
-    krl = [Path(p) for p in files.get("krl") or []]
+    krl = [_krl_in(out, p) for p in files.get("krl") or []]
     if not krl:
         why = "; ".join((geo.get("verdict") or {}).get("refusals") or []) or "no program was written"
         raise HostRequestError(f"{out}: no KRL program: the plan was refused ({why}); run adapt with force to write one")
