@@ -252,6 +252,17 @@ def test_a_new_run_replaces_the_whole_earlier_set_and_keeps_the_users_files(scan
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
+def test_a_run_into_a_symlinked_folder_replaces_the_linked_set_and_keeps_the_link(scan, earlier_run, tmp_path):
+    real = _copy_run(earlier_run, tmp_path / "real")
+    (real / "OLD_PROGRAM.src").write_text("stale")
+    link = tmp_path / "out"
+    link.symlink_to(real, target_is_directory=True)
+    assert main(["adapt", str(SPECIMEN), "--scan", str(scan), "--out", str(link)]) == 0
+    assert link.is_symlink() and link.resolve() == real.resolve()
+    assert not (real / "OLD_PROGRAM.src").exists() and _programs(real) and (real / "plan.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "real"]
+
+
 def test_an_interrupted_replacement_is_recovered_by_the_next_run(tmp_path):
     from bimadapt.atomic import folder_lock, staged_folder
 

@@ -67,6 +67,14 @@ def write_text(path, text: str) -> Path:
 # Output folders: one complete run or none, one writer at a time
 
 
+def output_folder(folder) -> Path:
+    """The folder a run writes: ``folder``, or where it links to when it is a symbolic link (the run
+    replaces the linked folder's set, the link stays; replacing the link by a new folder would leave
+    the earlier set, its robot program too, where the link pointed)."""
+    folder = Path(folder)
+    return Path(os.path.realpath(folder)) if folder.is_symlink() else folder
+
+
 @contextlib.contextmanager
 def folder_lock(folder):
     """Hold an exclusive lock on the output folder ``folder`` (fcntl on ``.NAME.lock`` beside it).
@@ -77,7 +85,7 @@ def folder_lock(folder):
     """
     import fcntl
 
-    folder = Path(folder)
+    folder = output_folder(folder)
     parent = folder.parent if str(folder.parent) else Path(".")
     lock = parent / f".{folder.name}.lock"
     try:
@@ -157,7 +165,7 @@ def staged_folder(folder, owned=lambda name: True):
     """
     import shutil
 
-    folder = Path(folder)
+    folder = output_folder(folder)
     parent = folder.parent if str(folder.parent) else Path(".")
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"{folder}: is a file, not a folder")
