@@ -50,6 +50,7 @@ import numpy as np
 from .defaults import DEFAULT_AS_BUILT, DEFAULT_SENSOR  # noqa: F401 (the host's defaults: defaults.py)
 from .defaults import HOST_SIMULATE_CONDITION as DEFAULT_CONDITION
 from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, BimAdaptError
+from .jsonio import json_ready
 from .tolerance import TOL
 
 PROTOCOL = "bimadapt-host"
@@ -67,25 +68,6 @@ class HostRequestError(BimAdaptError):
 # ---------------------------------------------------------------------------------------------
 # JSON-ready values
 # ---------------------------------------------------------------------------------------------
-
-def _plain(v):
-    """JSON-ready: numpy to Python, NaN/inf to None, paths to str."""
-    if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _plain(v.tolist())
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    if isinstance(v, Path):
-        return str(v)
-    return v
-
 
 def _text(v) -> str:
     """A value as a string: floats exactly (repr), lists comma-separated."""
@@ -238,7 +220,7 @@ def preview(model, joint=None, station_mm=None, sensor: str = DEFAULT_SENSOR) ->
             visible.append(polyline_item(f"{scene.objects[oid].name} visible", transform_points(T, local),
                                          {"Id": oid, "Role": _role(j, oid), "JointId": j.id, "Sensor": spec.name,
                                           "Station": float(plan.stations_mm[i]), "Piece": n}))
-    return _plain(_geometry(model, j, {"Design": design_layer(scene, j), "Sections": sections, "Visible": visible},
+    return json_ready(_geometry(model, j, {"Design": design_layer(scene, j), "Sections": sections, "Visible": visible},
                             station_mm=s, sensor={"name": spec.name, "station_mm": float(plan.stations_mm[i]),
                                                   "T_world_sensor": T.tolist()}))
 
@@ -282,7 +264,7 @@ def result_geometry(scene, joint, perceived, plan, model, refusals=(), files=Non
     """
     from .execute.writeback import perceived_meshes, result_figures, toolpath_of
 
-    figs = _plain(result_figures(joint, perceived, plan))
+    figs = json_ready(result_figures(joint, perceived, plan))
     refused = bool(refusals)
     verdict = "REFUSED" if refused else figs.get("PlanStatus", "")
     perceived_items = []
@@ -304,7 +286,7 @@ def result_geometry(scene, joint, perceived, plan, model, refusals=(), files=Non
     toolpath.append(frames_item(tp.T_world_tool, tp.stations_mm, tp.speed_mm_s, ok, tp.index,
                                 {"JointId": joint.id, "Waypoints": tp.n}))
     layers = {"Design": design_layer(scene, joint), "AsPerceived": perceived_items, "Toolpath": toolpath}
-    return _plain(_geometry(model, joint, layers, verdict={"refused": refused, "refusals": [str(r) for r in refusals],
+    return json_ready(_geometry(model, joint, layers, verdict={"refused": refused, "refusals": [str(r) for r in refusals],
                                                              "refusal_codes": [getattr(getattr(r, "code", None), "value", None)
                                                                                for r in refusals]},
                             figures=figs, files=files or {}, inputs=inputs or {}))
@@ -600,7 +582,7 @@ HELLO_OP = "hello"
 def _line_of(response: dict) -> bytes:
     """One response as one protocol line (UTF-8 JSON, no NaN, ending in a newline)."""
     try:
-        return (json.dumps(_plain(response), allow_nan=False) + "\n").encode("utf-8")
+        return (json.dumps(json_ready(response), allow_nan=False) + "\n").encode("utf-8")
     except (TypeError, ValueError) as exc:
         bad = _envelope(ok=False, error=_one_line(f"internal error: {type(exc).__name__}: {exc}"),
                         exit_code=EXIT_INTERNAL)
@@ -731,7 +713,7 @@ def main(argv=None) -> int:
         request, response = _read_request(src)
         if response is None:
             response = run(request)
-        text = json.dumps(_plain(response), allow_nan=False) + "\n"
+        text = json.dumps(json_ready(response), allow_nan=False) + "\n"
     except Exception as exc:  # noqa: BLE001 - whatever happens, the host gets a response
         response = _envelope(ok=False, error=_one_line(f"internal error: {type(exc).__name__}: {exc}"),
                              exit_code=EXIT_INTERNAL)

@@ -46,24 +46,31 @@ def read_json(path, error: type[Exception], *, missing: str = "{path}: no such f
 
 
 def json_ready(v):
-    """``v`` with NaN and inf as None, numpy floats and integers as plain numbers, tuples as lists
-    (recursively through dicts, lists and tuples); anything else unchanged (plan.json, the batch
-    summary, ``--json`` output).
+    """``v`` with NaN and inf as None, numpy floats, integers, booleans and arrays as plain Python
+    values, tuples as lists, paths as strings and mapping keys as strings (recursively through dicts,
+    lists and tuples); anything else unchanged (plan.json, the batch summary, ``--json`` output, the
+    host protocol's responses).
 
     >>> import numpy as np
-    >>> json_ready({"w": [np.float64(2.5), float("nan")], "n": np.int64(3)})
-    {'w': [2.5, None], 'n': 3}
+    >>> json_ready({"w": [np.float64(2.5), float("nan")], "n": np.int64(3), "a": np.array([1, 2])})
+    {'w': [2.5, None], 'n': 3, 'a': [1, 2]}
     """
     import math
 
     import numpy as np
 
     if isinstance(v, dict):
-        return {k: json_ready(x) for k, x in v.items()}
+        return {str(k): json_ready(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
         return [json_ready(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return json_ready(v.tolist())
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
     if isinstance(v, (float, np.floating)):
         return float(v) if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
+    if isinstance(v, Path):
+        return str(v)
     return v
