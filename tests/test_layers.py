@@ -15,14 +15,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "core" / "bimadapt"
 
-# Cycles inside files other helpers are splitting this session; each entry is a set of module-name
-# prefixes, and a cycle is tolerated only when all its modules fall under one entry's prefixes.
-# Remove an entry when its cycle is gone (a new cycle anywhere else fails).
-KNOWN_CYCLES = (
-    ("bimadapt.sense.handeye",),
-)
-
-
 @functools.cache
 def _modules() -> dict[str, Path]:
     out = {}
@@ -133,10 +125,6 @@ def _cycles(edges: dict[str, set[str]]) -> list[list[str]]:
     return out
 
 
-def _known(cycle) -> bool:
-    return any(all(any(m == p or m.startswith(p) for p in entry) for m in cycle) for entry in KNOWN_CYCLES)
-
-
 def test_every_module_has_a_layer():
     mods = _modules()
     placed = _layer_of(mods, _layers())
@@ -154,7 +142,7 @@ def test_no_upward_import():
 
 
 def test_no_import_cycle():
-    cycles = [c for c in _cycles(_package_imports()) if not _known(c)]
+    cycles = _cycles(_package_imports())
     assert not cycles, f"import cycles: {cycles}"
 
 
@@ -167,6 +155,3 @@ def test_the_checks_can_fail():
                       [["bimadapt", "errors"], ["model"], ["model.validate"], ["pipeline"]])
     assert layer == {"bimadapt": 0, "bimadapt.errors": 0, "bimadapt.model.ifc": 1, "bimadapt.model.validate": 2,
                      "bimadapt.pipeline": 3}
-    assert _known(["bimadapt.sense.handeye", "bimadapt.sense.handeye_plan", "bimadapt.sense.handeye_sim"])
-    assert not _known(["bimadapt.sense.asbuilt.registry", "bimadapt.sense.field"])
-    assert not _known(["bimadapt.match.bnb", "bimadapt.sense.field"])

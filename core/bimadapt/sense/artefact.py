@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import BimAdaptError
+from .profiler import ProfilerSpec
 
 
 class ArtefactSpecError(BimAdaptError):
@@ -308,3 +309,74 @@ def parse_artefact(text: str):
     if kind == "step":
         return StepBlock(values["h"])
     return PlateWithHole(values["d"], values["t"])
+
+
+def artefact_profiles(artefact, T_base_artefact, T_base_sensor, spec: ProfilerSpec, rng=None,
+                      noise_scale: float = 1.0):
+    """Profiles of an artefact (bimadapt.sense.artefact) at T_base_artefact (4, 4) seen from true
+    sensor poses (P, 4, 4): a list of P arrays (n_i, 2) x, z mm. A point counts when it is in the
+    field of view, within the incidence limit and seen by the camera (facing it, and for an
+    artefact that is not convex, nothing of it in the way)."""
+    T_base_sensor = np.asarray(T_base_sensor, float)
+    Ta = np.asarray(T_base_artefact, float)
+    Ra, ta = Ta[:3, :3], Ta[:3, 3]
+    convex = isinstance(artefact, Sphere)
+    h = math.radians(spec.half_angle_deg)
+    step = spec.x_spacing_at(spec.default_standoff_mm) / spec.default_standoff_mm
+    th = np.arange(-h, h + 1e-12, step)
+    dirs_s = np.column_stack([np.sin(th), np.zeros_like(th), np.cos(th)])
+    cos_max = math.cos(math.radians(spec.max_incidence_deg))
+    out = []
+    for T in T_base_sensor:
+        o = np.broadcast_to(T[:3, 3], (len(th), 3))
+        d = dirs_s @ T[:3, :3].T
+        t, n = artefact.intersect_local((o - ta) @ Ra, d @ Ra)
+        n = n @ Ra.T
+        ok = np.isfinite(t)
+        x, z = np.where(ok, t, 0) * np.sin(th), np.where(ok, t, 0) * np.cos(th)
+        ok &= spec.in_view(x, z)
+        with np.errstate(invalid="ignore"):
+            ok &= np.abs(np.einsum("ij,ij->i", n, d)) >= cos_max
+            if spec.kind == "triangulation" and spec.baseline_mm > 0:
+                axis = 0 if spec.baseline_axis == "x" else 1
+                cam = T[:3, 3] + spec.baseline_mm * T[:3, axis]
+                p = o + np.where(ok, t, 0)[:, None] * d
+                ok &= np.einsum("ij,ij->i", cam - p, n) > 0
+                if not convex and ok.any():
+                    v = cam - p[ok]
+                    dist = np.linalg.norm(v, axis=1)
+                    tc, _ = artefact.intersect_local((p[ok] + 1e-6 * n[ok] - ta) @ Ra, (v / dist[:, None]) @ Ra)
+                    seen = ~(np.isfinite(tc) & (tc < dist))
+                    ok[np.flatnonzero(ok)[~seen]] = False
+        r = t[ok]
+        if rng is not None:
+            r = r + rng.normal(scale=spec.sigma_range_mm * noise_scale, size=len(r))
+        out.append(np.column_stack([r * np.sin(th[ok]), r * np.cos(th[ok])]))
+    return out
+
+
+def sphere_profiles(sphere: Sphere, centre, T_base_sensor, spec: ProfilerSpec, rng=None, noise_scale: float = 1.0):
+    """Profiles of a sphere seen from true sensor poses (P, 4, 4): a list of P arrays (n_i, 2) x, z mm."""
+    Ta = np.eye(4)
+    Ta[:3, 3] = np.asarray(centre, float).reshape(3)
+    return artefact_profiles(sphere, Ta, T_base_sensor, spec, rng, noise_scale)
+
+
+def artefact_pose(at) -> np.ndarray:
+    """T_base_artefact (4, 4) of ``at``: a position (3,) mm (the artefact level, its axes the
+    base's), a position and a turn about the vertical (4,) mm, deg, or a pose (4, 4)."""
+    a = np.asarray(at, float)
+    if a.shape == (4, 4):
+        return a
+    T = np.eye(4)
+    if a.shape == (4,):
+        T[:3, :3] = _turn_z(math.radians(a[3]))
+        a = a[:3]
+    T[:3, 3] = a.reshape(3)
+    return T
+
+
+def _turn_z(a_rad):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec([0.0, 0.0, a_rad]).as_matrix()

@@ -50,7 +50,12 @@ from ..errors import EXIT_REFUSED, BimAdaptError
 from ..frames import check_pose, geodesic_deg, invert
 from ..hardware.repeatability import DEFAULT as DEFAULT_REPEATABILITY
 from ..hardware.repeatability import of_sensor_robot
-from .artefact import Sphere
+from .artefact import Sphere, artefact_pose
+from .scanfile import Scan
+
+
+CALIBRATION_KEY = "calibration"
+"""meta key of a calibration scan: {"kind": "hand-eye", "artefact": spec, "T_flange_sensor": believed}."""
 
 
 class Refusal(enum.Enum):
@@ -505,7 +510,7 @@ def hand_eye_error(T_est, T_true) -> tuple[float, float]:
 
 def condition_number(T_base_flange, profiles, T_flange_sensor, artefact, centre) -> float:
     """Condition number of the column-equilibrated Jacobian of a pose set at a known solution
-    (for planning: noise-free profiles from bimadapt.sense.handeye_sim.artefact_profiles).
+    (for planning: noise-free profiles from bimadapt.sense.artefact.artefact_profiles).
     centre : the sphere's centre (3,) or the artefact's pose T_base_artefact (4, 4)."""
     Tbf = np.asarray(T_base_flange, float)
     keep = [i for i, p in enumerate(profiles) if len(p)]
@@ -565,10 +570,26 @@ def pose_information(T_base_flange, profiles, T_flange_sensor, artefact, T_base_
 def plan_bound(T_base_flange, profiles, T_flange_sensor, artefact, T_base_artefact,
                options: HandEyeOptions = HandEyeOptions()) -> np.ndarray:
     """The Cramer-Rao bound (6+k, 6+k; mm and deg) of a pose set at a known solution: noise-free
-    profiles (bimadapt.sense.handeye_sim.artefact_profiles, thinned as the calibration thins them)
+    profiles (bimadapt.sense.artefact.artefact_profiles, thinned as the calibration thins them)
     and the noise of ``options`` (sensor noise on every point, repeatability on every pose)."""
     F, _ = pose_information(T_base_flange, profiles, T_flange_sensor, artefact, T_base_artefact, options)
     return np.linalg.inv(F.sum(axis=0))
+
+
+def flange_poses(scan: Scan, T_flange_sensor_fallback=None) -> tuple[np.ndarray, np.ndarray]:
+    """(T_base_flange (P, 4, 4), T_flange_sensor believed (4, 4)) of a calibration scan.
+
+    The scan's poses are T_base_sensor through the believed hand-eye recorded in
+    ``meta["calibration"]["T_flange_sensor"]`` (else ``T_flange_sensor_fallback``, the cell's).
+    """
+    rec = scan.meta.get(CALIBRATION_KEY) or {}
+    T = rec.get("T_flange_sensor")
+    if T is None:
+        if T_flange_sensor_fallback is None:
+            raise ValueError(f"{scan.source or 'scan'}: meta.calibration.T_flange_sensor missing and no fallback")
+        T = T_flange_sensor_fallback
+    T = np.asarray(T, float)
+    return scan.poses @ invert(T), T
 
 
 def calibrate_cell(cell_path, scan_paths, out_path, artefact=None, options: HandEyeOptions | None = None,
@@ -579,7 +600,7 @@ def calibrate_cell(cell_path, scan_paths, out_path, artefact=None, options: Hand
 
     artefact : a spec ("sphere:d=50", "step:h=20", "plate:d=30,t=10"); default: the one named in
         the scans' metadata. at : a step block's or a plate's rough pose (x, y, z mm [, a deg] or
-        (4, 4); bimadapt.sense.handeye_sim.artefact_pose); default: meta.calibration.T_base_artefact.
+        (4, 4); bimadapt.sense.artefact.artefact_pose); default: meta.calibration.T_base_artefact.
     The scans' poses are T_base_sensor through the believed hand-eye in meta.calibration
     (docs/scan-format.md), else through the cell's mount. Refuses ``out_path`` equal to the input
     (OutputError, exit 2) and a bad calibration set (CalibrationRefused, exit 1).
@@ -591,7 +612,6 @@ def calibrate_cell(cell_path, scan_paths, out_path, artefact=None, options: Hand
     from ..errors import OutputError, ScanFileError
     from ..model.cell import Frame, SensorCalibration, load_cell, write_cell
     from .artefact import parse_artefact
-    from .handeye_sim import CALIBRATION_KEY, artefact_pose, flange_poses
     from .scanfile import read_scan
 
     if Path(out_path).resolve() == Path(cell_path).resolve():

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..frames import frame_from_axes, invert, pose_to_xyzabc
-from .artefact import Sphere
+from .artefact import Sphere, artefact_pose, artefact_profiles
 from .profiler import ProfilerSpec
 
 PUBLISHED_REACH_MM = {
@@ -203,7 +203,6 @@ def optimal_plan(centre, artefact, cell, n: int = 30, candidates: int = 600, see
     ValueError when fewer than ``n`` candidates are usable.
     """
     from .handeye import HandEyeOptions, pose_information
-    from .handeye_sim import artefact_pose, artefact_profiles
 
     o = options or HandEyeOptions.for_cell(cell)
     spec = cell.sensor.spec
@@ -298,7 +297,7 @@ def write_calibration_plan(cell_path, artefact, at, out_dir, n: int = 30, name: 
                            plan: str = "optimal") -> dict:
     """`bimadapt cell plan-calibration`: DIR/calibration_poses.csv and the KRL pair DIR/NAME.src/.dat.
 
-    at : the artefact's place (bimadapt.sense.handeye_sim.artefact_pose: x, y, z mm [, a deg]).
+    at : the artefact's place (bimadapt.sense.artefact.artefact_pose: x, y, z mm [, a deg]).
     plan : "optimal" (optimal_plan: chosen for information from reachable candidates) or "spread"
         (plan_poses: the fixed spread of views).
 
@@ -316,7 +315,6 @@ def write_calibration_plan(cell_path, artefact, at, out_dir, n: int = 30, name: 
     from ..model.cell import load_cell
     from .artefact import parse_artefact
     from .handeye import CalibrationRefused, HandEyeOptions, Refusal, condition_number, plan_bound
-    from .handeye_sim import artefact_pose, artefact_profiles
 
     cell = load_cell(cell_path)
     sphere = parse_artefact(artefact)

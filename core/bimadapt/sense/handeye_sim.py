@@ -35,13 +35,11 @@ import numpy as np
 
 from ..frames import invert
 from ..hardware.repeatability import of_sensor_robot
-from .artefact import Sphere
+from .artefact import Sphere, artefact_pose, artefact_profiles, sphere_profiles  # noqa: F401 (re-exported)
+from .handeye import CALIBRATION_KEY, flange_poses  # noqa: F401 (re-exported)
 from .handeye_plan import plan_poses
 from .profiler import ProfilerSpec
 from .scanfile import Scan, default_meta, sensor_meta
-
-CALIBRATION_KEY = "calibration"
-"""meta key of a calibration scan: {"kind": "hand-eye", "artefact": spec, "T_flange_sensor": believed}."""
 
 
 def _rotvec(w):
@@ -79,71 +77,6 @@ class SimulatedCalibration:
         if self.T_base_artefact is not None:
             d["T_base_artefact"] = np.asarray(self.T_base_artefact).tolist()
         return d
-
-
-def artefact_profiles(artefact, T_base_artefact, T_base_sensor, spec: ProfilerSpec, rng=None,
-                      noise_scale: float = 1.0):
-    """Profiles of an artefact (bimadapt.sense.artefact) at T_base_artefact (4, 4) seen from true
-    sensor poses (P, 4, 4): a list of P arrays (n_i, 2) x, z mm. A point counts when it is in the
-    field of view, within the incidence limit and seen by the camera (facing it, and for an
-    artefact that is not convex, nothing of it in the way)."""
-    T_base_sensor = np.asarray(T_base_sensor, float)
-    Ta = np.asarray(T_base_artefact, float)
-    Ra, ta = Ta[:3, :3], Ta[:3, 3]
-    convex = isinstance(artefact, Sphere)
-    h = math.radians(spec.half_angle_deg)
-    step = spec.x_spacing_at(spec.default_standoff_mm) / spec.default_standoff_mm
-    th = np.arange(-h, h + 1e-12, step)
-    dirs_s = np.column_stack([np.sin(th), np.zeros_like(th), np.cos(th)])
-    cos_max = math.cos(math.radians(spec.max_incidence_deg))
-    out = []
-    for T in T_base_sensor:
-        o = np.broadcast_to(T[:3, 3], (len(th), 3))
-        d = dirs_s @ T[:3, :3].T
-        t, n = artefact.intersect_local((o - ta) @ Ra, d @ Ra)
-        n = n @ Ra.T
-        ok = np.isfinite(t)
-        x, z = np.where(ok, t, 0) * np.sin(th), np.where(ok, t, 0) * np.cos(th)
-        ok &= spec.in_view(x, z)
-        with np.errstate(invalid="ignore"):
-            ok &= np.abs(np.einsum("ij,ij->i", n, d)) >= cos_max
-            if spec.kind == "triangulation" and spec.baseline_mm > 0:
-                axis = 0 if spec.baseline_axis == "x" else 1
-                cam = T[:3, 3] + spec.baseline_mm * T[:3, axis]
-                p = o + np.where(ok, t, 0)[:, None] * d
-                ok &= np.einsum("ij,ij->i", cam - p, n) > 0
-                if not convex and ok.any():
-                    v = cam - p[ok]
-                    dist = np.linalg.norm(v, axis=1)
-                    tc, _ = artefact.intersect_local((p[ok] + 1e-6 * n[ok] - ta) @ Ra, (v / dist[:, None]) @ Ra)
-                    seen = ~(np.isfinite(tc) & (tc < dist))
-                    ok[np.flatnonzero(ok)[~seen]] = False
-        r = t[ok]
-        if rng is not None:
-            r = r + rng.normal(scale=spec.sigma_range_mm * noise_scale, size=len(r))
-        out.append(np.column_stack([r * np.sin(th[ok]), r * np.cos(th[ok])]))
-    return out
-
-
-def sphere_profiles(sphere: Sphere, centre, T_base_sensor, spec: ProfilerSpec, rng=None, noise_scale: float = 1.0):
-    """Profiles of a sphere seen from true sensor poses (P, 4, 4): a list of P arrays (n_i, 2) x, z mm."""
-    Ta = np.eye(4)
-    Ta[:3, 3] = np.asarray(centre, float).reshape(3)
-    return artefact_profiles(sphere, Ta, T_base_sensor, spec, rng, noise_scale)
-
-
-def artefact_pose(at) -> np.ndarray:
-    """T_base_artefact (4, 4) of ``at``: a position (3,) mm (the artefact level, its axes the
-    base's), a position and a turn about the vertical (4,) mm, deg, or a pose (4, 4)."""
-    a = np.asarray(at, float)
-    if a.shape == (4, 4):
-        return a
-    T = np.eye(4)
-    if a.shape == (4,):
-        T[:3, :3] = _rotvec([0.0, 0.0, math.radians(a[3])])
-        a = a[:3]
-    T[:3, 3] = a.reshape(3)
-    return T
 
 
 PLACEMENT_ERROR = (2.0, 1.0)
@@ -202,22 +135,6 @@ def simulate_calibration(cell, sphere, at, n_poses: int = 30, seed: int = 0,
     meta = default_meta(sensor_meta(spec), **{CALIBRATION_KEY: rec}, simulation={"seed": int(seed)})
     scan = Scan.from_profiles(Tbf @ T_b, profiles, meta=meta)
     return SimulatedCalibration(scan, Tbf, T_true, T_b, T_art[:3, 3].copy(), sphere, int(seed), T_art)
-
-
-def flange_poses(scan: Scan, T_flange_sensor_fallback=None) -> tuple[np.ndarray, np.ndarray]:
-    """(T_base_flange (P, 4, 4), T_flange_sensor believed (4, 4)) of a calibration scan.
-
-    The scan's poses are T_base_sensor through the believed hand-eye recorded in
-    ``meta["calibration"]["T_flange_sensor"]`` (else ``T_flange_sensor_fallback``, the cell's).
-    """
-    rec = scan.meta.get(CALIBRATION_KEY) or {}
-    T = rec.get("T_flange_sensor")
-    if T is None:
-        if T_flange_sensor_fallback is None:
-            raise ValueError(f"{scan.source or 'scan'}: meta.calibration.T_flange_sensor missing and no fallback")
-        T = T_flange_sensor_fallback
-    T = np.asarray(T, float)
-    return scan.poses @ invert(T), T
 
 
 def write_simulated_calibration(cell_path, artefact, out_dir, at=None, n_poses: int = 30, seed: int = 0,
