@@ -54,15 +54,17 @@ N_PARAMS = FP_SIGHT + N_SIGHT
 
 
 @njit
-def _pair(px, pz, segs, j, cos_max_inc):
-    """(squared distance of point (px, pz) to segment j, whether the beam meets j there at less than
-    grazing incidence): the same arithmetic as ``_normal_equations``."""
+def _project(px, pz, segs, j):
+    """Point (px, pz)'s closest point on segment j (mm, sensor plane): (d2 its squared distance,
+    qx, qz, u the unclamped parameter along the segment, vx, vz the segment's vector, L2 its
+    squared length). The one projection that the scan, the upper bound and the index share."""
     ax = segs[j, 0]
     az = segs[j, 1]
     vx = segs[j, 2] - ax
     vz = segs[j, 3] - az
     L2 = vx * vx + vz * vz
-    u = ((px - ax) * vx + (pz - az) * vz) / L2
+    u_raw = ((px - ax) * vx + (pz - az) * vz) / L2
+    u = u_raw
     if u < 0.0:
         u = 0.0
     elif u > 1.0:
@@ -70,11 +72,26 @@ def _pair(px, pz, segs, j, cos_max_inc):
     qx = ax + u * vx
     qz = az + u * vz
     d2 = (px - qx) ** 2 + (pz - qz) ** 2
+    return d2, qx, qz, u_raw, vx, vz, L2
+
+
+@njit
+def _grazing(qx, qz, vx, vz, L2, cos_max_inc):
+    """Whether the beam to (qx, qz) meets the segment (vx, vz) at grazing incidence (|cos| below
+    cos_max_inc; 0: no limit), where the sensor returns nothing from it."""
     if cos_max_inc > 0.0:
         qn = math.sqrt((qx * qx + qz * qz) * L2)
         if qn > 0.0 and abs(-vz * qx + vx * qz) < cos_max_inc * qn:
-            return d2, False
-    return d2, True
+            return True
+    return False
+
+
+@njit
+def _pair(px, pz, segs, j, cos_max_inc):
+    """(squared distance of point (px, pz) to segment j, whether the beam meets j there at less than
+    grazing incidence): the same arithmetic as ``_normal_equations``."""
+    d2, qx, qz, _, vx, vz, L2 = _project(px, pz, segs, j)
+    return d2, not _grazing(qx, qz, vx, vz, L2, cos_max_inc)
 
 
 @njit
@@ -82,26 +99,11 @@ def _nearer(px_, pz_, segs, j, cos_max_inc, best, bj):
     """Segment j's pairing with point (px_, pz_) when it beats (best, bj), the lexicographic
     (squared distance, index) minimum so far, and the beam meets it at less than grazing
     incidence: (True, d2, qx, qz, u unclamped), else (False, ...). The same arithmetic as the scan."""
-    ax = segs[j, 0]
-    az = segs[j, 1]
-    vx = segs[j, 2] - ax
-    vz = segs[j, 3] - az
-    L2 = vx * vx + vz * vz
-    u = ((px_ - ax) * vx + (pz_ - az) * vz) / L2
-    u_raw = u
-    if u < 0.0:
-        u = 0.0
-    elif u > 1.0:
-        u = 1.0
-    qx = ax + u * vx
-    qz = az + u * vz
-    d2 = (px_ - qx) ** 2 + (pz_ - qz) ** 2
+    d2, qx, qz, u_raw, vx, vz, L2 = _project(px_, pz_, segs, j)
     if d2 > best or (d2 == best and j >= bj):
         return False, d2, qx, qz, u_raw
-    if cos_max_inc > 0.0:
-        qn = math.sqrt((qx * qx + qz * qz) * L2)
-        if qn > 0.0 and abs(-vz * qx + vx * qz) < cos_max_inc * qn:
-            return False, d2, qx, qz, u_raw
+    if _grazing(qx, qz, vx, vz, L2, cos_max_inc):
+        return False, d2, qx, qz, u_raw
     return True, d2, qx, qz, u_raw
 
 
