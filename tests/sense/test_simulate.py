@@ -100,7 +100,7 @@ def test_the_realistic_condition_measures_from_the_jittered_pose_and_records_the
     assert np.linalg.norm(E[:3, 3]) == pytest.approx(0.05, abs=1e-12)
     assert geodesic_deg(np.eye(3), E[:3, :3]) == pytest.approx(0.02, abs=1e-9)
     J = np.einsum("pij,jk->pik", np.linalg.inv(poses) @ sim.true_poses, invert(E))
-    assert np.std(J[:, :3, 3]) == pytest.approx(0.03, rel=0.35)
+    assert np.std(J[:, :3, 3]) == pytest.approx(REALISTIC.pose_sigma_mm, rel=0.35)  # 0.0083 mm per axis
     # measured from the true pose: its points are on the top faces (z = 0) there, not at the commanded one
     i = 25
     prof = sim.scan.profile(i)
@@ -169,6 +169,16 @@ def test_the_named_conditions_and_rejecting_bad_ones():
         conditions("perfect")
     with pytest.raises(ValueError, match="outlier_fraction"):
         SimulationConditions(outlier_fraction=1.5)
+
+
+def test_the_realistic_jitter_is_the_shipped_cell_s_iso_9283_repeatability_per_axis():
+    from bimadapt.hardware.repeatability import of_sensor_robot
+    from bimadapt.model.cell import default_cell
+
+    rp = of_sensor_robot(default_cell())  # the cell file's datasheet figures, +-0.03 mm / +-0.01 deg
+    assert (rp.position_mm, rp.orientation_deg) == (0.03, 0.01)
+    assert REALISTIC.pose_sigma_mm == pytest.approx(rp.sigma_mm) and REALISTIC.pose_sigma_mm == pytest.approx(0.0083, abs=1e-4)
+    assert REALISTIC.pose_sigma_deg == pytest.approx(rp.sigma_deg) and REALISTIC.pose_sigma_deg == pytest.approx(0.01 / 3)
 
 
 def test_rejecting_poses_that_are_not_p_by_4_by_4():

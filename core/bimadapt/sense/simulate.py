@@ -22,8 +22,10 @@ normally distributed random range error corresponding to the sensor's standard d
   frame) but recorded with the commanded pose, as a robot records what it commanded.
 
 Two named conditions: IDEAL (sensor noise only) and REALISTIC (sensor noise + repeatability
-jitter 0.03 mm / 0.01 deg 1-sigma per axis + a fixed hand-eye error of 0.05 mm / 0.02 deg in a
-direction drawn from the seed). Every draw comes from ``numpy.random.default_rng(seed)`` in a
+jitter + a fixed hand-eye error of 0.05 mm / 0.02 deg in a direction drawn from the seed). The
+jitter is the robot's datasheet repeatability +-0.03 mm / +-0.01 deg read per ISO 9283 as the one
+home bimadapt.hardware.repeatability reads it (the shipped cell's figures, its DEFAULT): 1-sigma
+0.0083 mm / 0.0033 deg per axis, the same noise the hand-eye calibration and its simulation model. Every draw comes from ``numpy.random.default_rng(seed)`` in a
 fixed order, so a scan is reproducible bit for bit.
 
 The result is a bimadapt.sense.scanfile.Scan (labels = index into ``object_ids`` of the object
@@ -48,6 +50,7 @@ import numpy as np
 
 from ..decompose.raycast import MISS, RayCaster
 from ..frames import check_pose
+from ..hardware.repeatability import DEFAULT as REPEATABILITY
 from ..limits import LIMITS, check_count
 from ..model.scene import Scene
 from ..tolerance import TOL
@@ -100,8 +103,11 @@ class SimulationConditions:
 
 IDEAL = SimulationConditions(name="ideal")
 REALISTIC = SimulationConditions(
-    name="realistic", pose_sigma_mm=0.03, pose_sigma_deg=0.01, hand_eye_mm=0.05, hand_eye_deg=0.02
+    name="realistic", pose_sigma_mm=REPEATABILITY.sigma_mm, pose_sigma_deg=REPEATABILITY.sigma_deg, hand_eye_mm=0.05,
+    hand_eye_deg=0.02
 )
+"""The robot's pose jitter per ISO 9283 (hardware.repeatability.DEFAULT, the shipped cell's +-0.03 mm /
++-0.01 deg: 0.0083 mm / 0.0033 deg per axis); until 2026-12-22 0.03 mm / 0.01 deg per axis."""
 CONDITIONS: dict[str, SimulationConditions] = {c.name: c for c in (IDEAL, REALISTIC)}
 
 
