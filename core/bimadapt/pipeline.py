@@ -162,8 +162,7 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
             # from the design must not drag the gap)
             c = designed_corners_in_scan_plane(joint, view.T_world_reference)
             corners_ref[key] = c
-            prepared[key] = matcher.prepare(model, {ids[0]: c[0][None], ids[1]: c[2][None]},
-                                            *_occlusion_geometry(views, view, joint, spec))
+            prepared[key] = matcher.prepare(model, _focus_with_walls(ids, c), *_occlusion_geometry(views, view, joint, spec))
         pts = view.points_in_reference(scan.profile(i))
         t0 = time.perf_counter()
         result = None
@@ -214,6 +213,19 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     tables = sum(int(getattr(m, "nbytes", 0)) for m in prepared.values())
     return replace(pj, seconds=pj.seconds + share, fit_seconds=fit_secs, cpu_seconds=cpu + share, table_bytes=tables,
                    views_cast=views.casts)
+
+
+def _focus_with_walls(ids, c) -> dict:
+    """The matcher's focus of designed corners c (4, 2) (p1..p4, a view's scan plane, mm) on the
+    workpieces ``ids`` (A, B): A's p1 and
+    B's p3, each with its designed wall, the inner leg p2 - p1 / p4 - p3 (eq 4.10) as a unit
+    direction: an edge break the design lacks ends on that wall (match.brackets._wall_point)."""
+    rows = []
+    for top, inner in ((c[0], c[1]), (c[2], c[3])):
+        leg = inner - top
+        L = float(np.hypot(*leg))
+        rows.append(np.concatenate([top, leg / L if L > 0 else np.zeros(2)])[None])
+    return {ids[0]: rows[0], ids[1]: rows[1]}
 
 
 def _evidence(model, ids, result, matcher, corners, pts, checks, sigma_mm, spacing_mm):

@@ -42,8 +42,8 @@ from .bnb import bnb_match
 from ._jit import njit
 from .lookup import SCORE_MAX, PrecomputedTable, SceneTables, build_precomputed, build_scene_tables
 from .options import AssociationOptions
-from .refine import (DEGENERATE, PreparedModel, beam_step_of, prior_matrix, refine, refine_arrays, static_params,
-                     with_camera)
+from .refine import (DEGENERATE, PreparedModel, beam_step_of, focus_array, prior_matrix, refine, refine_arrays,
+                     static_params, with_camera)
 from .types import IDENTITY, FitResult, Pose2D, SearchWindow, check_model, check_points, model_segments, no_fit
 
 _ZERO33 = np.zeros((3, 3))
@@ -110,7 +110,8 @@ def prepare_scene(model, workpieces=None, gap_mm: float | None = None,
     focus : None, or dict workpiece id -> (k, 2) points (mm, sensor plane, design), the joint's
     corners on that workpiece (p1 on A, p3 on B): the edge brackets then act only on face ends within
     ``options.focus_radius_mm`` of them (the scene's on all of them), so that a far edge that is not
-    as designed cannot drag the joint's edges. None = every face end.
+    as designed cannot drag the joint's edges. None = every face end. (k, 4) rows add each corner's
+    designed wall direction (refine.focus_array): an edge break's bracket follows it.
     occluders : None, or dict object id -> list of (k, 2) polylines, mm, sensor plane: each object's
     whole outline in the scan plane (decompose.section.scan_plane_section), what may occlude another
     workpiece's edges (``brackets._occluded``); a face seen at grazing incidence is not in ``model``
@@ -168,8 +169,7 @@ def prepare_scene(model, workpieces=None, gap_mm: float | None = None,
         for w, pts_ in focus.items():
             if w not in model:
                 raise ValueError(f"focus: {w!r} is not an object of the model")
-            prepared[("focus", w)] = _visible_focus(np.asarray(pts_, dtype=np.float64).reshape(-1, 2), model[w],
-                                                    options.focus_radius_mm)
+            prepared[("focus", w)] = _visible_focus(focus_array(pts_), model[w], options.focus_radius_mm)
         prepared["scene_focus"] = np.vstack([prepared[("focus", w)] for w in focus])
     return SceneModel(model, ids, wps, gap, tables, wt, options, prepared)
 
@@ -192,7 +192,10 @@ def _visible_focus(focus: np.ndarray, lines, radius_mm: float) -> np.ndarray:
     far = d.min(axis=1) > radius_mm
     if not far.any():
         return focus
-    return np.vstack([focus, verts[np.argmin(d[far], axis=1)]])
+    added = verts[np.argmin(d[far], axis=1)]
+    if focus.shape[1] > 2:  # a face end with no designed wall of its own
+        added = np.hstack([added, np.zeros((len(added), focus.shape[1] - 2))])
+    return np.vstack([focus, added])
 
 
 def voxel_filter(points: np.ndarray, voxel_mm: float) -> np.ndarray:

@@ -16,7 +16,8 @@ a run, with beam step d:
 - when the next hit is the object's own, off its model and within EDGE_BREAK_MM of the face's line
   (an edge break the design lacks: a round, a chamfer), the return boundary lies in [far, far + d]
   with far the last of those returns (the break's end, at the sharp edge's wall), and no occupancy
-  boundary is known.
+  boundary is known; with the designed wall known (a focus corner's leg), the point bracketed is
+  the wall's at that return's depth (``_wall_point``).
 Each is a uniform quantisation: the vertex is held to the bracket's mid ray with variance
 (range x bracket width)^2 / 12. Range noise widens the return boundary: a last return more than
 ``edge_behind_sigmas`` behind its face may be a return of a surface beyond the edge that the model
@@ -61,6 +62,10 @@ EDGE_BREAK_MM = 1.0
 """The largest edge break (a round's radius, a chamfer's leg) the design may lack: the object's own
 returns past a face's end, off its model and within this of the face's line, are its edge's returns
 (``_own_reach``)."""
+
+WALL_CORNER_MM = 0.01
+"""How near a face end must lie to a focus corner for that corner's designed wall to be its
+(``_wall_point``; a visibility cut moves a vertex by about 1e-4 mm)."""
 
 EDGE_BREAK_SLOPE = math.tan(math.radians(60.0))
 """The steepest an edge break's returns drop below the face per length along it: a round's at most
@@ -169,8 +174,10 @@ def _own_reach(idx, side, lab, bp, obo, max_gap, px, pz, psegs, j, band):
     on; deeper points are a wall turned into view, whose top is the face's end) and no steeper below
     it than EDGE_BREAK_SLOPE from the last return along the face (plus ``band`` mm of noise): a
     round's returns drop below the face no faster than they run along it, a chamfer's at its angle;
-    a return nearly straight below the face's end is the wall's (a web's side rolled into view)."""
+    a return nearly straight below the face's end is the wall's (a web's side rolled into view).
+    Returns (bearing, index) of that point (``idx`` itself when none follows)."""
     last = bp[idx]
+    kl = idx
     ux = psegs[j, 2] - psegs[j, 0]
     uz = psegs[j, 3] - psegs[j, 1]
     L = math.sqrt(ux * ux + uz * uz)
@@ -187,8 +194,38 @@ def _own_reach(idx, side, lab, bp, obo, max_gap, px, pz, psegs, j, band):
         if k < obo.shape[0] and obo[k] < max(last, bp[i]):
             break  # another object's hit between them
         last = bp[i]
+        kl = i
         i += side
-    return last
+    return last, kl
+
+
+@njit
+def _wall_point(psegs, j, vx, vz, qx, qz, pfocus):
+    """The point of the designed wall below face end (vx, vz) of segment ``j`` as far behind the
+    face as the edge break's farthest return (qx, qz): where the sharp edge's wall lies at that
+    return's depth. The wall is the designed leg at a focus corner (pfocus (k, 4) rows x, z, and
+    the leg's unit direction, posed; a zero direction: none), matched to the vertex within
+    WALL_CORNER_MM. A break ends on the wall, not straight below the face's end: a section rolled
+    or cut obliquely tilts the wall against the beam, and the break's foot at depth h lies h x
+    tan(tilt) across it (0.07 mm for a 0.5 mm chamfer on a wall tilted 8 deg). (vx, vz) itself
+    without a matching corner or when the return is not behind the face."""
+    if pfocus.shape[1] < 4:
+        return vx, vz
+    h = _behind_face(psegs, j, qx, qz)
+    if h <= 0.0:
+        return vx, vz
+    for q in range(pfocus.shape[0]):
+        wx, wz = pfocus[q, 2], pfocus[q, 3]
+        if wx == 0.0 and wz == 0.0:
+            continue
+        if abs(pfocus[q, 0] - vx) > WALL_CORNER_MM or abs(pfocus[q, 1] - vz) > WALL_CORNER_MM:
+            continue
+        rate = _behind_face(psegs, j, vx + wx, vz + wz) - _behind_face(psegs, j, vx, vz)
+        if rate < 0.2:
+            return vx, vz  # a wall nearly along the face: no depth to follow
+        s = h / rate
+        return vx + s * wx, vz + s * wz
+    return vx, vz
 
 
 @njit
@@ -542,8 +579,10 @@ def bracket_terms(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, step, h
             # r (1 - sin(max incidence)) of the wall on a round, at a chamfer's foot on it) or the
             # face going on. The sharp edge's face end lies across the beam where they stop: the
             # farthest of them is the last return; nothing is known of the occupancy boundary
-            far = _own_reach(idx, side, lab, bp, obo, hole_steps * step, px, pz, psegs, jv, band)
-            _bracket_term(Hs, gs, rvx, rvz, far, far + side * step, cx, cz, floor_sd)
+            far, kf = _own_reach(idx, side, lab, bp, obo, hole_steps * step, px, pz, psegs, jv, band)
+            # the wall at the farthest return's depth lies across the beam where they stop
+            wvx, wvz = _wall_point(psegs, jv, rvx, rvz, px[kf], pz[kf], pfocus)
+            _bracket_term(Hs, gs, wvx, wvz, far, far + side * step, cx, cz, floor_sd)
             added += 1
             continue
         # the occupancy boundary (outer ends only): the extreme vertex of all edges

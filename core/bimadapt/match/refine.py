@@ -300,6 +300,9 @@ def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus, bsegs, ioff, iids, 
             for q in range(focus.shape[0]):
                 pfocus[q, 0] = c * focus[q, 0] - s * focus[q, 1] + x
                 pfocus[q, 1] = s * focus[q, 0] + c * focus[q, 1] + z
+                if focus.shape[1] >= 4:  # the corner's designed wall direction, turned
+                    pfocus[q, 2] = c * focus[q, 2] - s * focus[q, 3]
+                    pfocus[q, 3] = s * focus[q, 2] + c * focus[q, 3]
             bracket_terms(Hs, gs, lab, bp, obo, oro, psegs, cos_max_inc, cx, cz, beam_step, hole_steps, occl, gate,
                       floor_sd, pfocus, focus_r, gate_floor, px, pz, behind, bsegs, eoff, eids,
                       fp[FP_SIGHT:FP_SIGHT + N_SIGHT])
@@ -465,7 +468,8 @@ def refine(lines, points, initial: Pose2D, options: RefineOptions = RefineOption
         search's cell): directions the points do not determine then stay at the search's pose, and the
         covariance says how well they are known.
     beam_step : the profile's bearing step (rad); None = the median step of ``points``.
-    focus : None, or (k, 2) model points (mm, design frame; e.g. the joint's corners): the edge
+    focus : None, or (k, 2) model points (mm, design frame; e.g. the joint's corners), or (k, 4)
+        with each corner's designed wall direction (``focus_array``): the edge
         brackets then act only on face ends within ``focus_radius_mm`` of them, so that a workpiece
         whose far edge is not as designed (a block of another width) cannot drag the joint's edge.
     blockers : None, or list of (k, 2) float polylines, mm, sensor plane: the other objects' expected
@@ -498,11 +502,21 @@ def refine(lines, points, initial: Pose2D, options: RefineOptions = RefineOption
     if beam_step is None:
         beam_step = beam_step_of(bp)
     P = prior_matrix(prior_sigma)
-    foc = np.zeros((0, 2)) if focus is None else np.ascontiguousarray(np.asarray(focus, dtype=np.float64).reshape(-1, 2))
+    foc = np.zeros((0, 2)) if focus is None else np.ascontiguousarray(focus_array(focus))
     bl = np.zeros((0, 4)) if blockers is None else np.ascontiguousarray(
         model_segments([np.asarray(l, dtype=np.float64) for l in blockers]))
     fp = with_camera(static_params(options, focus_radius_mm), camera)
     return refine_arrays(prep, px, pz, bp, obo, oro, beam_step, initial, fp, P, foc, method, use_numba, bl)
+
+
+def focus_array(focus) -> np.ndarray:
+    """Focus points as the kernel takes them: (k, 2) mm model points, or (k, 4) with each corner's
+    designed wall (its leg's unit direction, model frame; zeros: none), which an edge break's
+    bracket follows to the break's depth (brackets._wall_point)."""
+    f = np.asarray(focus, dtype=np.float64)
+    if f.ndim == 2 and f.shape[1] == 4:
+        return f
+    return f.reshape(-1, 2)
 
 
 def prior_matrix(prior_sigma) -> np.ndarray:
