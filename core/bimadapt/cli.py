@@ -95,7 +95,9 @@ def _cmd_joints(args) -> int:
                                 "meets_process_tolerances": chain.sufficient},
         })
     if args.json:
-        print(json.dumps({"model": str(args.model), "joints": rows}, indent=2))
+        # one joint a line: json's C encoder (indent= makes it pure Python, 4 s of CPU for 3,200 joints)
+        body = ",\n".join("    " + json.dumps(r) for r in rows)
+        print(f'{{\n  "model": {json.dumps(str(args.model))},\n  "joints": [' + (f"\n{body}\n  ]" if rows else "]") + "\n}")
         return EXIT_OK
     print(f"{args.model}: {len(rows)} joint(s)")
     for r in rows:

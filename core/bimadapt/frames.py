@@ -31,11 +31,10 @@ def is_rigid(T, tol: float = TOL.rigid) -> bool:
     """True when ``T`` (4, 4) is a proper rigid transform within ``tol``."""
     T = np.asarray(T, dtype=np.float64)
     R = T[:3, :3]
-    return bool(
-        np.all(np.abs(R.T @ R - np.eye(3)) < tol)
-        and abs(np.linalg.det(R) - 1.0) < tol
-        and np.all(np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]) < tol)
-    )
+    if not (np.all(np.abs(R.T @ R - np.eye(3)) < tol) and np.all(np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]) < tol)):
+        return False
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()  # the determinant with floats (numpy's costs more than the rest)
+    return abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) - 1.0) < tol
 
 
 def make_pose(R=None, t=None) -> np.ndarray:

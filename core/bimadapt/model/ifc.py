@@ -120,8 +120,10 @@ def angle_scale_to_deg(f) -> float:
 def _property_sets(obj):
     """The IfcPropertySets an object or task is defined by (IfcRelDefinesByProperties)."""
     for rel in getattr(obj, "IsDefinedBy", None) or ():
-        if rel.is_a("IfcRelDefinesByProperties") and rel.RelatingPropertyDefinition.is_a("IfcPropertySet"):
-            yield rel.RelatingPropertyDefinition
+        if rel.is_a("IfcRelDefinesByProperties"):
+            pdef = rel.RelatingPropertyDefinition
+            if pdef.is_a("IfcPropertySet"):
+                yield pdef
 
 
 def psets_of(obj, path="") -> dict:
@@ -145,10 +147,13 @@ def pset_values(obj, path="") -> dict:
     out = {}
     for pdef in _property_sets(obj):
         info = pdef.get_info(recursive=True)
-        props = info.get("HasProperties") or ()
-        if not all(isinstance(q, dict) and "type" in q and isinstance(q.get("Name"), str) for q in props):
-            raise MetadataError(f"{path}: #{obj.id()} {obj.is_a()}: property set {pdef.Name} holds a malformed property")
-        out[info.get("Name")] = {q["Name"]: q for q in props}
+        props = {}
+        for q in info.get("HasProperties") or ():
+            name = q.get("Name") if isinstance(q, dict) and "type" in q else None
+            if not isinstance(name, str):
+                raise MetadataError(f"{path}: #{obj.id()} {obj.is_a()}: property set {pdef.Name} holds a malformed property")
+            props[name] = q
+        out[info.get("Name")] = props
     return out
 
 
@@ -184,25 +189,26 @@ class _Reader:
     def __init__(self, path, psets, label, mm, deg, schema_identifier="IFC4"):
         self.path, self.psets, self.label, self.mm, self.deg = path, psets, label, mm, deg
         self.schema = schema_identifier
+        self._scales = {"length": mm, "angle": deg}
 
     def _where(self, p: S.Prop) -> str:
         return f"{self.path}: {self.label}: {p.pset}.{p.name}"
 
-    def _scale(self, p: S.Prop) -> float:
-        return {"length": self.mm, "angle": self.deg}.get(p.quantity, 1.0)
-
     def is_a(self, v, ifc_type: str) -> bool:
         """Whether the value dict ``v`` is an ``ifc_type`` (or a type declared from it)."""
-        return isinstance(v, dict) and isinstance(v.get("type"), str) and (
-            v["type"] == ifc_type or _declared_is(self.schema, v["type"], ifc_type))
+        t = v.get("type") if isinstance(v, dict) else None
+        return t == ifc_type or (isinstance(t, str) and _declared_is(self.schema, t, ifc_type))
 
     def _value(self, p: S.Prop, v):
+        # called ~45 times per joint (a building has thousands): the checks in the order of the errors,
+        # without a call per check
         if v is None:
             raise MetadataError(f"{self._where(p)}: empty value")
         if not isinstance(v, dict) or "type" not in v:
             raise MetadataError(f"{self._where(p)}: expected {p.ifc_type}, got {type(v).__name__} {v!r:.40}")
-        if not self.is_a(v, p.ifc_type):
-            raise MetadataError(f"{self._where(p)}: expected {p.ifc_type}, got {v['type']}")
+        t = v["type"]
+        if t != p.ifc_type and not (isinstance(t, str) and _declared_is(self.schema, t, p.ifc_type)):
+            raise MetadataError(f"{self._where(p)}: expected {p.ifc_type}, got {t}")
         raw = v.get("wrappedValue")
         if p.quantity == "text":
             if not isinstance(raw, str) or not raw:
@@ -210,9 +216,9 @@ class _Reader:
             if p.enum and raw not in p.enum:
                 raise MetadataError(f"{self._where(p)}: '{raw}' is not one of {', '.join(p.enum)}")
             return raw
-        if not isinstance(raw, (int, float)) or isinstance(raw, bool):
+        if type(raw) is not float and (not isinstance(raw, (int, float)) or isinstance(raw, bool)):
             raise MetadataError(f"{self._where(p)}: expected a number, got {raw!r}")
-        val = float(raw) * self._scale(p)
+        val = float(raw) * self._scales.get(p.quantity, 1.0)
         if not math.isfinite(val):
             raise MetadataError(f"{self._where(p)}: not a finite number")
         return val
@@ -243,7 +249,7 @@ class _Reader:
         values = entity.get("ListValues") or ()
         if len(values) != p.size:
             raise MetadataError(f"{self._where(p)}: expected {p.size} values, got {len(values)}")
-        return tuple(self._value(p, v) for v in values)
+        return tuple([self._value(p, v) for v in values])
 
 
 def _placement_file_units(element) -> np.ndarray:
@@ -255,8 +261,18 @@ def _placement_file_units(element) -> np.ndarray:
         return np.array(up.get_local_placement(element.ObjectPlacement), dtype=np.float64)
 
 
-def _placement_mm(element, mm: float) -> np.ndarray:
-    T = _placement_file_units(element)
+def _placement_mm(element, mm: float, memo: dict | None = None) -> np.ndarray:
+    """(4, 4) world placement of ``element`` in mm. memo: shared by the elements of one file
+    (_placement_memo: plain floats, each parent placement once); a placement it cannot compute (a
+    zero axis, say) is left to ifcopenshell.util.placement, whose NaNs the checks refuse."""
+    T = None
+    if memo is not None:
+        try:
+            T = _placement_memo(element.ObjectPlacement, memo).copy()
+        except (ZeroDivisionError, AttributeError, TypeError, IndexError, ValueError):
+            T = None
+    if T is None:
+        T = _placement_file_units(element)
     T[:3, 3] *= mm
     return T
 
@@ -445,8 +461,9 @@ def read_ifc(path, options: LoadOptions | None = None, joint_ids=None, ifc_file=
              if r.is_a("IfcRelConnectsWithRealizingElements") for w in (r.RelatingElement, r.RelatedElement)}
     info = {g: (name, cls) for g, name, cls, never in rows if g not in joint_ids_all and (not never or g in named)}
     joints = {}
+    memo: dict = {}  # placements, shared by the joints
     for e in read:
-        joints[e.GlobalId] = _read_joint(f, path, e, info, mm, deg)
+        joints[e.GlobalId] = _read_joint(f, path, e, info, mm, deg, memo)
     fine = {w for j in joints.values() for w in (j.workpiece_a, j.workpiece_b)}
     objects = LazyObjects(info, _Bounds(f, list(info), mm, digest), _IfcGeometry(f, path, mm, opt), fine)
     return Scene(source=str(path), format="ifc", objects=objects, joints=joints, unit_to_mm=mm, schema=f.schema)
@@ -627,9 +644,25 @@ class _Bounds(dict):
         return dict.__getitem__(self, key)
 
 
-def _read_joint(f, path, e, objects, mm, deg) -> Joint:
-    label = _element_label(e)
-    rd = _Reader(path, pset_values(e, path), f"joint {label}", mm, deg, f.schema_identifier)
+class _Label:
+    """``prefix`` + _element_label(e) + ``suffix``, made only when an error message formats it (a
+    building's thousands of joints read without one)."""
+
+    __slots__ = ("prefix", "e", "suffix")
+
+    def __init__(self, prefix, e, suffix=""):
+        self.prefix, self.e, self.suffix = prefix, e, suffix
+
+    def __str__(self) -> str:
+        return f"{self.prefix}{_element_label(self.e)}{self.suffix}"
+
+    def __format__(self, spec) -> str:
+        return format(str(self), spec)
+
+
+def _read_joint(f, path, e, objects, mm, deg, memo=None) -> Joint:
+    label = _Label("", e)
+    rd = _Reader(path, pset_values(e, path), _Label("joint ", e), mm, deg, f.schema_identifier)
     J, P, C, U, F = (S.PREFIX + n for n in ("Joint", "ProcessTolerances", "ConstructionTolerances", "Uncertainty", "FillTask"))
 
     rels = [r for r in getattr(e, "IsConnectionRealization", None) or () if r.is_a("IfcRelConnectsWithRealizingElements")]
@@ -651,12 +684,12 @@ def _read_joint(f, path, e, objects, mm, deg) -> Joint:
     if not fill_tasks:
         raise MetadataError(f"{path}: joint {label}: no IfcTask with {F} assigned to it (IfcRelAssignsToProduct)")
     task, task_values = fill_tasks[0]
-    tr = _Reader(path, task_values, f"task {_element_label(task)} of joint {e.GlobalId}", mm, deg, f.schema_identifier)
+    tr = _Reader(path, task_values, _Label("task ", task, f" of joint {e.GlobalId}"), mm, deg, f.schema_identifier)
 
     joint = joint_from_metadata(
         _with_standard(rd), tr.get, id=e.GlobalId, name=e.Name or e.GlobalId, workpiece_a=a.GlobalId,
-        workpiece_b=b.GlobalId, T_world_joint=_placement_mm(e, mm), task_id=task.GlobalId, task_name=task.Name or "",
-        where=f"{path}: joint {label}",
+        workpiece_b=b.GlobalId, T_world_joint=_placement_mm(e, mm, memo), task_id=task.GlobalId, task_name=task.Name or "",
+        where=_Label(f"{path}: joint ", e),
     )
     ctype = rels[0].ConnectionType
     if ctype in S.CONNECTION_TYPES:

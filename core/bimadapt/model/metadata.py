@@ -9,6 +9,8 @@ inverse, for the writers.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import MetadataError
@@ -90,31 +92,35 @@ def check_joint(joint: Joint, where: str) -> None:
     """Semantic checks that the types alone cannot express; raise MetadataError naming ``where``."""
     if joint.workpiece_a == joint.workpiece_b:
         raise MetadataError(f"{where}: workpiece A and workpiece B are the same element ({joint.workpiece_a})")
+    # run on every joint a model is read with (thousands in a building): scalars with math, not numpy
     for name, v in _positive(joint):
-        if not (np.isfinite(v) and v > 0):
+        if not (math.isfinite(v) and v > 0):
             raise MetadataError(f"{where}: {name} must be a positive number (got {v:g})")
     lengths = [(f"{J}.GapWidth", joint.gap_width_mm), (f"{J}.GapDepth", joint.gap_depth_mm),
                (f"{J}.JointLength", joint.length_mm), (f"{F}.NozzleOuterWidth", joint.fill.dispenser.nozzle_outer_width_mm)]
-    lengths += [(f"{J}.CornerP{i + 1}", float(np.max(np.abs(c)))) for i, c in enumerate(joint.corners)]
+    corner_max = np.abs(np.asarray(joint.corners, dtype=np.float64)).max(axis=1).tolist()  # NaN kept
+    lengths += [(f"{J}.CornerP{i + 1}", v) for i, v in enumerate(corner_max)]
     lengths.append(("placement", float(np.max(np.abs(joint.T_world_joint[:3, 3])))))
     for name, v in lengths:
-        if not np.isfinite(v) or abs(v) > MAX_LENGTH_MM:
+        if not math.isfinite(v) or abs(v) > MAX_LENGTH_MM:
             raise MetadataError(f"{where}: {name}: {v:g} mm is beyond the largest accepted length ({MAX_LENGTH_MM:g} mm)")
     for pset, props in joint_property_values(joint).items():
         for name, v in props.items():
+            if type(v) is float and abs(v) <= MAX_LENGTH_MM or isinstance(v, str) or v is None:
+                continue  # the common cases, without building a list
             nums = [v.lower, v.upper] if hasattr(v, "lower") else list(v) if isinstance(v, tuple) else [v]
             for x in nums:
                 if isinstance(x, (int, float)) and not isinstance(x, bool) and not abs(x) <= MAX_LENGTH_MM:
                     raise MetadataError(f"{where}: {pset}.{name}: {x:g} is beyond the largest accepted value "
                                         f"(+-{MAX_LENGTH_MM:g})")
     step = joint.fill.sensor_step_mm
-    if step is not None and not (np.isfinite(step) and step > 0):
+    if step is not None and not (math.isfinite(step) and step > 0):
         raise MetadataError(f"{where}: {F}.SensorStep must be a positive number (got {step:g})")
     if not is_rigid(joint.T_world_joint, 1e-5):
         raise MetadataError(f"{where}: placement is not a rigid frame")
-    p1, p2, p3, p4 = joint.corners
-    t = p3 - p1
-    if np.linalg.norm(t) <= 0:
+    (p1, p2, p3, p4) = np.asarray(joint.corners, dtype=np.float64).tolist()
+    t = [p3[0] - p1[0], p3[1] - p1[1]]
+    if math.hypot(*t) <= 0:
         raise MetadataError(f"{where}: {J}.CornerP1 and CornerP3 coincide")
     # g = +z in the joint frame: g x t = (-t_y, t_x); it must point to +y (the fill side).
     if t[0] <= 0:
