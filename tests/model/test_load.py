@@ -180,6 +180,41 @@ def test_the_fast_placement_is_ifcopenshells(building):
         np.testing.assert_allclose(axis2placement(p), up.get_axis2placement(p), atol=1e-12)
 
 
+def test_the_fast_mapped_item_transform_is_ifcopenshells_also_mirrored_and_scaled(building):
+    import ifcopenshell
+    import ifcopenshell.util.placement as up
+
+    from bimadapt.model.bounds import mapped_item_transform
+
+    items = list(open_ifc(building[1]).by_type("IfcMappedItem"))
+    assert len(items) > 20
+    f = ifcopenshell.file(schema="IFC4")
+    d = f.createIfcDirection
+    origin = f.createIfcAxis2Placement3D(f.createIfcCartesianPoint((1.0, 2.0, 3.0)), d((0.0, 1.0, 0.0)), d((0.0, 0.0, 1.0)))
+    rmap = f.createIfcRepresentationMap(origin, None)
+    at = f.createIfcCartesianPoint((5.0, -1.0, 2.0))
+    items += [f.createIfcMappedItem(rmap, f.createIfcCartesianTransformationOperator3D(d((0.6, 0.8, 0.0)), d((0.8, -0.6, 0.0)),
+                                                                                        at, 2.5, d((0.0, 0.0, -1.0)))),
+              f.createIfcMappedItem(rmap, f.createIfcCartesianTransformationOperator3DnonUniform(
+                  None, d((0.0, -1.0, 0.0)), at, 2.0, None, 0.5, None))]
+    for item in items:
+        np.testing.assert_allclose(mapped_item_transform(item), up.get_mappeditem_transformation(item), atol=1e-12)
+
+
+def test_the_joints_placements_from_one_memo_are_ifcopenshells(building):
+    import ifcopenshell.util.placement as up
+
+    f = open_ifc(building[0])
+    memo = {}
+    joints = ifc._joint_elements(f)
+    assert len(joints) == 16
+    for e in joints + list(f.by_type("IfcWall")):
+        np.testing.assert_allclose(ifc._placement_mm(e, 1000.0, memo)[:3, :3], up.get_local_placement(e.ObjectPlacement)[:3, :3],
+                                   atol=1e-12)
+        np.testing.assert_allclose(ifc._placement_mm(e, 1000.0, memo)[:3, 3],
+                                   1000.0 * up.get_local_placement(e.ObjectPlacement)[:3, 3], atol=1e-9)
+
+
 def test_validating_a_building_tessellates_nothing(building, kernel_calls):
     from bimadapt.model.validate import validate_model
 

@@ -83,6 +83,35 @@ def axis2placement(p) -> np.ndarray:
 _a2p = axis2placement
 
 
+def mapped_item_transform(item) -> np.ndarray:
+    """(4, 4) of an IfcMappedItem (its target operator after its source's origin), file units:
+    ifcopenshell.util.placement.get_mappeditem_transformation's, computed with plain floats (a type's
+    occurrences, panels and windows, are thousands in a building); a 2D or unusual operator is left
+    to it."""
+    tgt = item.MappingTarget
+    t = tgt.is_a()
+    if t not in ("IfcCartesianTransformationOperator3D", "IfcCartesianTransformationOperator3DnonUniform"):
+        import ifcopenshell.util.placement as up
+
+        return np.asarray(up.get_mappeditem_transformation(item), dtype=np.float64)
+    c = tgt.LocalOrigin.Coordinates
+    o = (float(c[0]), float(c[1]), float(c[2]) if len(c) > 2 else 0.0)
+    x = _unit(tgt.Axis1.DirectionRatios) if tgt.Axis1 else (1.0, 0.0, 0.0)
+    a2 = tuple(tgt.Axis2.DirectionRatios) if tgt.Axis2 else (0.0, 1.0, 0.0)
+    z = _unit(tgt.Axis3.DirectionRatios) if tgt.Axis3 else (0.0, 0.0, 1.0)
+    y = _unit((z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]))
+    if y[0] * a2[0] + y[1] * a2[1] + y[2] * a2[2] < 0.0:  # a mirroring operator
+        y = (-y[0], -y[1], -y[2])
+    s1 = float(tgt.Scale) if tgt.Scale else 1.0
+    s2 = s3 = s1
+    if t == "IfcCartesianTransformationOperator3DnonUniform":
+        s2 = float(tgt.Scale2) if tgt.Scale2 is not None else s1
+        s3 = float(tgt.Scale3) if tgt.Scale3 is not None else s1
+    T = np.array([[x[0] * s1, y[0] * s2, z[0] * s3, o[0]], [x[1] * s1, y[1] * s2, z[1] * s3, o[1]],
+                  [x[2] * s1, y[2] * s2, z[2] * s3, o[2]], [0.0, 0.0, 0.0, 1.0]])
+    return T @ axis2placement(item.MappingSource.MappingOrigin)
+
+
 def _referenced_points(item) -> tuple[np.ndarray, float]:
     """Every point coordinate referenced by ``item`` (as 3D, z = 0 for 2D) and the largest radius."""
     f = item.file
@@ -169,8 +198,6 @@ def item_points(item, memo: dict | None = None) -> np.ndarray:
         pts = [o + t * a + i * r * e1 + j * r * e2 for t in (along.min(), along.max()) for i in (-1, 1) for j in (-1, 1)]
         return _apply(_a2p(item.Position), pts)
     if item.is_a("IfcMappedItem"):
-        import ifcopenshell.util.placement as up
-
         src = item.MappingSource
         key = src.id()
         inner = None if memo is None else memo.get(key)
@@ -178,7 +205,7 @@ def item_points(item, memo: dict | None = None) -> np.ndarray:
             inner = np.vstack([item_points(i, memo) for i in src.MappedRepresentation.Items])
             if memo is not None:
                 memo[key] = inner
-        return _apply(np.asarray(up.get_mappeditem_transformation(item), dtype=np.float64), inner)
+        return _apply(mapped_item_transform(item), inner)
     if item.is_a("IfcBooleanResult"):  # the result lies within its first operand (difference, clipping)
         if item.Operator == "UNION":
             return np.vstack([item_points(item.FirstOperand), item_points(item.SecondOperand)])
