@@ -215,6 +215,18 @@ def test_the_joints_placements_from_one_memo_are_ifcopenshells(building):
                                    1000.0 * up.get_local_placement(e.ObjectPlacement)[:3, 3], atol=1e-9)
 
 
+@pytest.mark.parametrize("schema", ["IFC2X3", "IFC4", "IFC4X3_ADD2"])
+def test_the_attribute_positions_the_element_index_reads_are_each_schemas(schema):
+    import ifcopenshell.ifcopenshell_wrapper as w
+
+    s = w.schema_by_name(schema)
+    for cls, attr, at in (("IfcWall", "GlobalId", 0), ("IfcWall", "Name", ifc._NAME), ("IfcPropertySet", "Name", ifc._NAME),
+                          ("IfcBeam", "Representation", ifc._REPRESENTATION),
+                          ("IfcProductDefinitionShape", "Representations", ifc._REPRESENTATIONS),
+                          ("IfcShapeRepresentation", "RepresentationIdentifier", ifc._IDENTIFIER)):
+        assert s.declaration_by_name(cls).attribute_index(attr) == at, (cls, attr)
+
+
 def test_validating_a_building_tessellates_nothing(building, kernel_calls):
     from bimadapt.model.validate import validate_model
 

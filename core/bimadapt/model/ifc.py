@@ -363,6 +363,13 @@ def _ids_of(f, classes) -> set:
     return out
 
 
+# Attribute positions that IFC2X3, IFC4 and IFC4X3 share (their inheritance fixes them): entity_instance[i]
+# costs a third of an attribute read by name, and the element index reads a few per element of a building
+_NAME, _REPRESENTATION = 2, 6  # IfcRoot.Name, IfcProduct.Representation (0: IfcRoot.GlobalId)
+_REPRESENTATIONS = 2  # IfcProductRepresentation.Representations
+_IDENTIFIER = 1  # IfcRepresentation.RepresentationIdentifier
+
+
 def _body_elements(f, exclude, include=()) -> list:
     """IfcElements with a Body representation, not of an ``exclude`` class (unless in ``include``)."""
     skip = _ids_of(f, exclude) - _ids_of(f, include)
@@ -370,8 +377,8 @@ def _body_elements(f, exclude, include=()) -> list:
     for e in f.by_type("IfcElement"):
         if e.id() in skip:
             continue
-        rep = e.Representation
-        if rep is None or not any(r.RepresentationIdentifier in ("Body", None) for r in rep.Representations):
+        rep = e[_REPRESENTATION]
+        if rep is None or not any(r[_IDENTIFIER] in ("Body", None) for r in rep[_REPRESENTATIONS]):
             continue
         out.append(e)
     return out
@@ -426,7 +433,7 @@ def _joint_elements(f) -> list:
     name = S.PSETS[S.PREFIX + "Joint"].name
     found = {}
     for ps in f.by_type("IfcPropertySet"):
-        if ps.Name != name:
+        if ps[_NAME] != name:
             continue
         for rel in getattr(ps, "DefinesOccurrence", None) or getattr(ps, "PropertyDefinitionOf", None) or ():
             for o in rel.RelatedObjects:
@@ -435,7 +442,7 @@ def _joint_elements(f) -> list:
     return [found[k] for k in sorted(found)]
 
 
-def read_ifc(path, options: LoadOptions | None = None, joint_ids=None, ifc_file=None) -> Scene:
+def read_ifc(path, options: LoadOptions | None = None, joint_ids=None, ifc_file=None, file_is_path: bool = False) -> Scene:
     """Load an IFC joint model as a Scene in mm (see module docstring), without tessellating anything.
 
     The joints are read from their metadata alone; ``scene.objects`` is a LazyObjects whose keys are
@@ -443,14 +450,16 @@ def read_ifc(path, options: LoadOptions | None = None, joint_ids=None, ifc_file=
     boxes estimated on first use), and ``scene.for_joint(joint, reach_mm)`` tessellates just what
     perceiving one joint needs. joint_ids: read only these joints' metadata (what ``adapt`` needs of
     a building with thousands); when one of them is not a joint, all are read, so that the error
-    lists them. ifc_file: the model at ``path``, already open (validate reads it once).
+    lists them. ifc_file: the model at ``path``, already open (validate reads it once); file_is_path:
+    ``ifc_file`` is the file at ``path`` as it is on disk, unchanged (its element index and boxes are
+    then cached by the file's content as when ``path`` is opened here).
     """
     from .scene import LazyObjects
 
     opt = options or LoadOptions()
     f = open_ifc(path) if ifc_file is None else ifc_file
     mm, deg = length_scale_to_mm(f), angle_scale_to_deg(f)
-    digest = _Digest(path if ifc_file is None else None)
+    digest = _Digest(path if ifc_file is None or file_is_path else None)
     joint_gids, rows = _element_index(f, opt, digest)
     joint_ids_all = set(joint_gids)
     if joint_ids is not None and set(joint_ids) <= joint_ids_all:
@@ -538,7 +547,7 @@ def _element_index(f, opt: LoadOptions, digest: _Digest) -> tuple[list, list]:
                 pass  # damaged: made again
     joint_gids = [e.GlobalId for e in _joint_elements(f)]
     never = _ids_of(f, opt.never_loaded) - _ids_of(f, opt.include)
-    rows = [(e.GlobalId, e.Name or e.GlobalId, e.is_a(), e.id() in never) for e in _body_elements(f, _GEOMETRY_SKIP)]
+    rows = [(e[0], e[_NAME] or e[0], e.is_a(), e.id() in never) for e in _body_elements(f, _GEOMETRY_SKIP)]  # 0: GlobalId
     if where is not None:
         from ..atomic import write_bytes
         from ..errors import OutputError
@@ -621,6 +630,10 @@ class _Bounds(dict):
     def of(self, ids) -> dict:
         """{id: box or None} of ``ids`` alone: the estimates of every element once they are made (or
         read from the cache), else estimated for these elements only (validate's joint scope)."""
+        if not self._done and self._path is not None and len(self._ids) >= BOXES_CACHED_FROM:
+            where = self._cache_file()
+            if where is not None and where.is_file():  # every element's, from an earlier load
+                self._fill()
         if self._done:
             return {k: dict.get(self, k) for k in ids}
         from .bounds import element_box

@@ -189,7 +189,7 @@ def validate_model(path, ids_path=None, progress=None, scope: str = "auto") -> V
         if f is not None:
             from .ifc import read_ifc
 
-            scene = read_ifc(path, ifc_file=f)
+            scene = read_ifc(path, ifc_file=f, file_is_path=True)
         else:
             scene = load_model(path)
         n = len(scene.joints)
