@@ -216,14 +216,20 @@ def test_the_joints_placements_from_one_memo_are_ifcopenshells(building):
 
 
 @pytest.mark.parametrize("schema", ["IFC2X3", "IFC4", "IFC4X3_ADD2"])
-def test_the_attribute_positions_the_element_index_reads_are_each_schemas(schema):
+def test_the_attribute_positions_the_loader_reads_are_each_schemas(schema):
     import ifcopenshell.ifcopenshell_wrapper as w
 
     s = w.schema_by_name(schema)
     for cls, attr, at in (("IfcWall", "GlobalId", 0), ("IfcWall", "Name", ifc._NAME), ("IfcPropertySet", "Name", ifc._NAME),
                           ("IfcBeam", "Representation", ifc._REPRESENTATION),
                           ("IfcProductDefinitionShape", "Representations", ifc._REPRESENTATIONS),
-                          ("IfcShapeRepresentation", "RepresentationIdentifier", ifc._IDENTIFIER)):
+                          ("IfcShapeRepresentation", "RepresentationIdentifier", ifc._IDENTIFIER),
+                          # the placements' (bounds.axis2placement, ifc._placement_memo)
+                          ("IfcLocalPlacement", "PlacementRelTo", 0), ("IfcLocalPlacement", "RelativePlacement", 1),
+                          ("IfcAxis2Placement3D", "Location", 0), ("IfcAxis2Placement3D", "Axis", 1),
+                          ("IfcAxis2Placement3D", "RefDirection", 2), ("IfcAxis2Placement2D", "Location", 0),
+                          ("IfcAxis2Placement2D", "RefDirection", 1), ("IfcCartesianPoint", "Coordinates", 0),
+                          ("IfcDirection", "DirectionRatios", 0)):
         assert s.declaration_by_name(cls).attribute_index(attr) == at, (cls, attr)
 
 

@@ -61,15 +61,22 @@ def axis2placement(p) -> np.ndarray:
     if p is None:
         return np.eye(4)
     t = p.is_a()
+    # attributes by position (a third of a read by name; every schema's): Location 0, then Axis 1 and
+    # RefDirection 2 (3D) or RefDirection 1 (2D); IfcCartesianPoint.Coordinates, IfcDirection.DirectionRatios 0
+    loc = p[0] if t in ("IfcAxis2Placement3D", "IfcAxis2Placement2D") else None
+    if loc is None or loc.is_a() != "IfcCartesianPoint":
+        t = None  # another kind of placement or point (IFC4X3's IfcPointByDistanceExpression): ifcopenshell's
     if t == "IfcAxis2Placement3D":
-        c = p.Location.Coordinates
+        c = loc[0]
         o = (float(c[0]), float(c[1]), float(c[2]) if len(c) > 2 else 0.0)
-        z = _unit(p.Axis.DirectionRatios) if p.Axis else (0.0, 0.0, 1.0)
-        x = tuple(p.RefDirection.DirectionRatios) if p.RefDirection else (1.0, 0.0, 0.0)
+        axis, ref = p[1], p[2]
+        z = _unit(axis[0]) if axis else (0.0, 0.0, 1.0)
+        x = tuple(ref[0]) if ref else (1.0, 0.0, 0.0)
     elif t == "IfcAxis2Placement2D":
-        c = p.Location.Coordinates
+        c = loc[0]
+        ref = p[1]
         o, z = (float(c[0]), float(c[1]), 0.0), (0.0, 0.0, 1.0)
-        x = (tuple(p.RefDirection.DirectionRatios) + (0.0,))[:3] if p.RefDirection else (1.0, 0.0, 0.0)
+        x = (tuple(ref[0]) + (0.0,))[:3] if ref else (1.0, 0.0, 0.0)
     else:
         import ifcopenshell.util.placement as up
 

@@ -486,13 +486,13 @@ def _placement_memo(p, memo: dict) -> np.ndarray:
         return np.eye(4)
     k = p.id()
     if k not in memo:
-        if not p.is_a("IfcLocalPlacement"):
+        if p.is_a() != "IfcLocalPlacement":
             memo[k] = np.asarray(up.get_local_placement(p), dtype=np.float64)
         else:
-            parent = _placement_memo(p.PlacementRelTo, memo)
+            parent = _placement_memo(p[0], memo)  # PlacementRelTo (every schema's position 0)
             from .bounds import axis2placement
 
-            memo[k] = parent @ axis2placement(p.RelativePlacement)
+            memo[k] = parent @ axis2placement(p[1])  # RelativePlacement
     return memo[k]
 
 
