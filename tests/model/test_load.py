@@ -229,7 +229,12 @@ def test_the_attribute_positions_the_loader_reads_are_each_schemas(schema):
                           ("IfcAxis2Placement3D", "Location", 0), ("IfcAxis2Placement3D", "Axis", 1),
                           ("IfcAxis2Placement3D", "RefDirection", 2), ("IfcAxis2Placement2D", "Location", 0),
                           ("IfcAxis2Placement2D", "RefDirection", 1), ("IfcCartesianPoint", "Coordinates", 0),
-                          ("IfcDirection", "DirectionRatios", 0)):
+                          ("IfcDirection", "DirectionRatios", 0),
+                          # the element boxes' (bounds.body_items, item_points)
+                          ("IfcShapeRepresentation", "ContextOfItems", 0), ("IfcShapeRepresentation", "Items", 3),
+                          ("IfcGeometricRepresentationSubContext", "TargetView", 8),
+                          ("IfcExtrudedAreaSolid", "SweptArea", 0), ("IfcExtrudedAreaSolid", "Position", 1),
+                          ("IfcExtrudedAreaSolid", "ExtrudedDirection", 2), ("IfcExtrudedAreaSolid", "Depth", 3)):
         assert s.declaration_by_name(cls).attribute_index(attr) == at, (cls, attr)
 
 

@@ -19,6 +19,8 @@ Example::
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 # parameterised profiles: half extents (x, y) about the profile's Position, from these attributes
@@ -48,11 +50,12 @@ def _unit(v):
 def _direction(ratios) -> np.ndarray:
     """(3,) unit vector of an IfcDirection's ratios (2D as z = 0); Unknown for a zero or non-finite one
     (no direction: the kernel decides what such an item is)."""
-    d = np.array((list(ratios) + [0.0, 0.0])[:3], dtype=np.float64)
-    n = float(np.linalg.norm(d))
-    if not (np.isfinite(n) and n > 0.0):
+    r = tuple(ratios) + (0.0, 0.0)
+    x, y, z = float(r[0]), float(r[1]), float(r[2])
+    n = (x * x + y * y + z * z) ** 0.5
+    if not (math.isfinite(n) and n > 0.0):
         raise Unknown("a zero or non-finite direction")
-    return d / n
+    return np.array((x / n, y / n, z / n))
 
 
 def axis2placement(p) -> np.ndarray:
@@ -166,7 +169,7 @@ def _profile_points(prof) -> np.ndarray:
         lo[2] = hi[2] = 0.0
         return _corners(lo, hi)
     if prof.is_a("IfcParameterizedProfileDef"):
-        attrs = prof.get_info(recursive=False, include_identifier=False)
+        attrs = prof.get_info(recursive=True, include_identifier=False)  # IfcOpenShell's C++ path (the numbers alone are used)
         num = {k: float(v) for k, v in attrs.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         radius = max((num[a] for a in ("Radius", "SemiAxis1", "SemiAxis2") if a in num), default=0.0)
         hx = max([0.5 * num[a] for a in _PROFILE_X if a in num] + [radius])
@@ -187,10 +190,10 @@ def item_points(item, memo: dict | None = None) -> np.ndarray:
 
     memo: {step id of an IfcRepresentationMap: its points}, shared by the elements of one file: a type's
     mapped representation (panels, windows of one type) is bounded once, not once per occurrence."""
-    if item.is_a("IfcExtrudedAreaSolid"):
-        prof = _profile_points(item.SweptArea)
-        d = _direction(item.ExtrudedDirection.DirectionRatios) * float(item.Depth)
-        return _apply(_a2p(item.Position), np.vstack([prof, prof + d]))
+    if item.is_a("IfcExtrudedAreaSolid"):  # SweptArea, Position, ExtrudedDirection, Depth by position
+        prof = _profile_points(item[0])
+        d = _direction(item[2][0]) * float(item[3])
+        return _apply(_a2p(item[1]), np.vstack([prof, prof + d]))
     if item.is_a("IfcRevolvedAreaSolid"):
         prof = _profile_points(item.SweptArea)
         ax = item.Axis
@@ -228,11 +231,19 @@ def item_points(item, memo: dict | None = None) -> np.ndarray:
 
 def body_items(element) -> list:
     """The items of the element's Body representations (those the tessellation draws)."""
-    rep = element.Representation
+    # by position (every schema's; a third of a read by name, and every element is bounded on a first
+    # load): IfcProduct.Representation 6, .Representations 2, IfcRepresentation's ContextOfItems 0,
+    # RepresentationIdentifier 1, Items 3, IfcGeometricRepresentationSubContext.TargetView 8
+    rep = element[6]
     if rep is None:
         return []
-    return [i for r in rep.Representations if r.RepresentationIdentifier in ("Body", "Facetation", None)
-            and getattr(r.ContextOfItems, "TargetView", None) != "USERDEFINED" for i in r.Items]
+    return [i for r in rep[2] if r[1] in ("Body", "Facetation", None) and _target_view(r[0]) != "USERDEFINED"
+            for i in r[3]]
+
+
+def _target_view(context):
+    """A representation context's TargetView (None for a context that has none)."""
+    return context[8] if context is not None and context.is_a() == "IfcGeometricRepresentationSubContext" else None
 
 
 def element_box(element, placement: np.ndarray | None = None, memo: dict | None = None) -> np.ndarray | None:
