@@ -19,6 +19,8 @@ Example::
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 # parameterised profiles: half extents (x, y) about the profile's Position, from these attributes
@@ -48,11 +50,12 @@ def _unit(v):
 def _direction(ratios) -> np.ndarray:
     """(3,) unit vector of an IfcDirection's ratios (2D as z = 0); Unknown for a zero or non-finite one
     (no direction: the kernel decides what such an item is)."""
-    d = np.array((list(ratios) + [0.0, 0.0])[:3], dtype=np.float64)
-    n = float(np.linalg.norm(d))
-    if not (np.isfinite(n) and n > 0.0):
+    r = tuple(ratios) + (0.0, 0.0)
+    x, y, z = float(r[0]), float(r[1]), float(r[2])
+    n = (x * x + y * y + z * z) ** 0.5
+    if not (math.isfinite(n) and n > 0.0):
         raise Unknown("a zero or non-finite direction")
-    return d / n
+    return np.array((x / n, y / n, z / n))
 
 
 def axis2placement(p) -> np.ndarray:
@@ -61,15 +64,22 @@ def axis2placement(p) -> np.ndarray:
     if p is None:
         return np.eye(4)
     t = p.is_a()
+    # attributes by position (a third of a read by name; every schema's): Location 0, then Axis 1 and
+    # RefDirection 2 (3D) or RefDirection 1 (2D); IfcCartesianPoint.Coordinates, IfcDirection.DirectionRatios 0
+    loc = p[0] if t in ("IfcAxis2Placement3D", "IfcAxis2Placement2D") else None
+    if loc is None or loc.is_a() != "IfcCartesianPoint":
+        t = None  # another kind of placement or point (IFC4X3's IfcPointByDistanceExpression): ifcopenshell's
     if t == "IfcAxis2Placement3D":
-        c = p.Location.Coordinates
+        c = loc[0]
         o = (float(c[0]), float(c[1]), float(c[2]) if len(c) > 2 else 0.0)
-        z = _unit(p.Axis.DirectionRatios) if p.Axis else (0.0, 0.0, 1.0)
-        x = tuple(p.RefDirection.DirectionRatios) if p.RefDirection else (1.0, 0.0, 0.0)
+        axis, ref = p[1], p[2]
+        z = _unit(axis[0]) if axis else (0.0, 0.0, 1.0)
+        x = tuple(ref[0]) if ref else (1.0, 0.0, 0.0)
     elif t == "IfcAxis2Placement2D":
-        c = p.Location.Coordinates
+        c = loc[0]
+        ref = p[1]
         o, z = (float(c[0]), float(c[1]), 0.0), (0.0, 0.0, 1.0)
-        x = (tuple(p.RefDirection.DirectionRatios) + (0.0,))[:3] if p.RefDirection else (1.0, 0.0, 0.0)
+        x = (tuple(ref[0]) + (0.0,))[:3] if ref else (1.0, 0.0, 0.0)
     else:
         import ifcopenshell.util.placement as up
 
@@ -81,6 +91,35 @@ def axis2placement(p) -> np.ndarray:
 
 
 _a2p = axis2placement
+
+
+def mapped_item_transform(item) -> np.ndarray:
+    """(4, 4) of an IfcMappedItem (its target operator after its source's origin), file units:
+    ifcopenshell.util.placement.get_mappeditem_transformation's, computed with plain floats (a type's
+    occurrences, panels and windows, are thousands in a building); a 2D or unusual operator is left
+    to it."""
+    tgt = item.MappingTarget
+    t = tgt.is_a()
+    if t not in ("IfcCartesianTransformationOperator3D", "IfcCartesianTransformationOperator3DnonUniform"):
+        import ifcopenshell.util.placement as up
+
+        return np.asarray(up.get_mappeditem_transformation(item), dtype=np.float64)
+    c = tgt.LocalOrigin.Coordinates
+    o = (float(c[0]), float(c[1]), float(c[2]) if len(c) > 2 else 0.0)
+    x = _unit(tgt.Axis1.DirectionRatios) if tgt.Axis1 else (1.0, 0.0, 0.0)
+    a2 = tuple(tgt.Axis2.DirectionRatios) if tgt.Axis2 else (0.0, 1.0, 0.0)
+    z = _unit(tgt.Axis3.DirectionRatios) if tgt.Axis3 else (0.0, 0.0, 1.0)
+    y = _unit((z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]))
+    if y[0] * a2[0] + y[1] * a2[1] + y[2] * a2[2] < 0.0:  # a mirroring operator
+        y = (-y[0], -y[1], -y[2])
+    s1 = float(tgt.Scale) if tgt.Scale else 1.0
+    s2 = s3 = s1
+    if t == "IfcCartesianTransformationOperator3DnonUniform":
+        s2 = float(tgt.Scale2) if tgt.Scale2 is not None else s1
+        s3 = float(tgt.Scale3) if tgt.Scale3 is not None else s1
+    T = np.array([[x[0] * s1, y[0] * s2, z[0] * s3, o[0]], [x[1] * s1, y[1] * s2, z[1] * s3, o[1]],
+                  [x[2] * s1, y[2] * s2, z[2] * s3, o[2]], [0.0, 0.0, 0.0, 1.0]])
+    return T @ axis2placement(item.MappingSource.MappingOrigin)
 
 
 def _referenced_points(item) -> tuple[np.ndarray, float]:
@@ -130,7 +169,7 @@ def _profile_points(prof) -> np.ndarray:
         lo[2] = hi[2] = 0.0
         return _corners(lo, hi)
     if prof.is_a("IfcParameterizedProfileDef"):
-        attrs = prof.get_info(recursive=False, include_identifier=False)
+        attrs = prof.get_info(recursive=True, include_identifier=False)  # IfcOpenShell's C++ path (the numbers alone are used)
         num = {k: float(v) for k, v in attrs.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         radius = max((num[a] for a in ("Radius", "SemiAxis1", "SemiAxis2") if a in num), default=0.0)
         hx = max([0.5 * num[a] for a in _PROFILE_X if a in num] + [radius])
@@ -151,10 +190,10 @@ def item_points(item, memo: dict | None = None) -> np.ndarray:
 
     memo: {step id of an IfcRepresentationMap: its points}, shared by the elements of one file: a type's
     mapped representation (panels, windows of one type) is bounded once, not once per occurrence."""
-    if item.is_a("IfcExtrudedAreaSolid"):
-        prof = _profile_points(item.SweptArea)
-        d = _direction(item.ExtrudedDirection.DirectionRatios) * float(item.Depth)
-        return _apply(_a2p(item.Position), np.vstack([prof, prof + d]))
+    if item.is_a("IfcExtrudedAreaSolid"):  # SweptArea, Position, ExtrudedDirection, Depth by position
+        prof = _profile_points(item[0])
+        d = _direction(item[2][0]) * float(item[3])
+        return _apply(_a2p(item[1]), np.vstack([prof, prof + d]))
     if item.is_a("IfcRevolvedAreaSolid"):
         prof = _profile_points(item.SweptArea)
         ax = item.Axis
@@ -169,8 +208,6 @@ def item_points(item, memo: dict | None = None) -> np.ndarray:
         pts = [o + t * a + i * r * e1 + j * r * e2 for t in (along.min(), along.max()) for i in (-1, 1) for j in (-1, 1)]
         return _apply(_a2p(item.Position), pts)
     if item.is_a("IfcMappedItem"):
-        import ifcopenshell.util.placement as up
-
         src = item.MappingSource
         key = src.id()
         inner = None if memo is None else memo.get(key)
@@ -178,7 +215,7 @@ def item_points(item, memo: dict | None = None) -> np.ndarray:
             inner = np.vstack([item_points(i, memo) for i in src.MappedRepresentation.Items])
             if memo is not None:
                 memo[key] = inner
-        return _apply(np.asarray(up.get_mappeditem_transformation(item), dtype=np.float64), inner)
+        return _apply(mapped_item_transform(item), inner)
     if item.is_a("IfcBooleanResult"):  # the result lies within its first operand (difference, clipping)
         if item.Operator == "UNION":
             return np.vstack([item_points(item.FirstOperand), item_points(item.SecondOperand)])
@@ -194,11 +231,19 @@ def item_points(item, memo: dict | None = None) -> np.ndarray:
 
 def body_items(element) -> list:
     """The items of the element's Body representations (those the tessellation draws)."""
-    rep = element.Representation
+    # by position (every schema's; a third of a read by name, and every element is bounded on a first
+    # load): IfcProduct.Representation 6, .Representations 2, IfcRepresentation's ContextOfItems 0,
+    # RepresentationIdentifier 1, Items 3, IfcGeometricRepresentationSubContext.TargetView 8
+    rep = element[6]
     if rep is None:
         return []
-    return [i for r in rep.Representations if r.RepresentationIdentifier in ("Body", "Facetation", None)
-            and getattr(r.ContextOfItems, "TargetView", None) != "USERDEFINED" for i in r.Items]
+    return [i for r in rep[2] if r[1] in ("Body", "Facetation", None) and _target_view(r[0]) != "USERDEFINED"
+            for i in r[3]]
+
+
+def _target_view(context):
+    """A representation context's TargetView (None for a context that has none)."""
+    return context[8] if context is not None and context.is_a() == "IfcGeometricRepresentationSubContext" else None
 
 
 def element_box(element, placement: np.ndarray | None = None, memo: dict | None = None) -> np.ndarray | None:
