@@ -47,3 +47,20 @@ def test_the_edge_break_reach_is_that_of_its_farthest_off_model_return():
     np.testing.assert_allclose(b, [np.max(np.linalg.norm(round_[off] - P1, axis=1))], rtol=1e-9)
     assert 0.2 < b[0] < 0.5
     assert edge_breaks(_face(-11.5, -2.2), [A], P1)[0] == 0.0  # a sharp edge: no break
+
+
+def test_the_compiled_evidence_is_the_numpy_reference_s_on_seeded_profiles():
+    from bimadapt.joint.evidence import joint_evidence
+
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        segs = rng.uniform(-8.0, 8.0, (int(rng.integers(0, 12)), 4)) + [0.0, 500.0, 0.0, 500.0]
+        pts = rng.uniform(-12.0, 12.0, (int(rng.integers(1, 200)), 2)) + [0.0, 500.0]
+        corners = rng.uniform(-3.0, 3.0, (2, 2)) + [0.0, 500.0]
+        kw = dict(off_mm=float(rng.uniform(0.05, 0.5)), near_mm=float(rng.uniform(2.0, 10.0)),
+                  break_off_mm=0.06, break_mm=1.0, seen_mm=float(rng.uniform(0.5, 2.0)), segments=segs)
+        a = joint_evidence(pts, None, corners, **kw)
+        b = joint_evidence(pts, None, corners, use_numba=False, **kw)
+        assert a[0] == b[0]
+        np.testing.assert_array_equal(a[1], b[1])
+        np.testing.assert_array_equal(a[2], b[2])

@@ -27,8 +27,11 @@ Example::
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ..match._jit import njit
 from ..match.brackets import EDGE_BREAK_MM
 
 
@@ -76,26 +79,39 @@ def distance_to_segments(points, segments) -> np.ndarray:
 
 def joint_evidence(points, posed_lines, corners, off_mm: float = 0.15, near_mm: float = 10.0,
                    break_off_mm: float = 0.06, break_mm: float = EDGE_BREAK_MM, seen_mm: float | None = None,
-                   segments=None):
+                   segments=None, use_numba: bool = True):
     """``unexplained_near_joint`` and ``edge_breaks`` of one profile at once, and (q,) how many points
     lie within ``seen_mm`` (default ``break_mm``) of each corner (none: the corner is not seen):
     (int, (q,) mm, (q,) int). ``segments`` : (m, 4) the posed edges as segments, instead of
-    ``posed_lines``."""
+    ``posed_lines``. One compiled pass per profile (``_evidence_kernel``); ``use_numba=False`` runs
+    the vectorised numpy reference (the same counts and breaks)."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     c = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
-    breaks = np.zeros(len(c))
     if not len(p) or not len(c):
-        return 0, breaks, np.zeros(len(c), np.int64)
-    dc = np.linalg.norm(p[:, None, :] - c[None], axis=2)  # (n, q)
-    seen = np.sum(dc <= (break_mm if seen_mm is None else seen_mm), axis=0)
-    dmin = np.min(dc, axis=1)
-    zone = dmin <= near_mm
-    if not zone.any():
-        return 0, breaks, seen
+        return 0, np.zeros(len(c)), np.zeros(len(c), np.int64)
     if segments is not None:
         segs = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
     else:
         segs = np.vstack([_segments(lines) for lines in posed_lines]) if posed_lines else np.zeros((0, 4))
+    seen_mm = break_mm if seen_mm is None else seen_mm
+    if use_numba:
+        count, breaks, seen = _evidence_kernel(np.ascontiguousarray(p), np.ascontiguousarray(c),
+                                               np.ascontiguousarray(segs), float(off_mm), float(near_mm),
+                                               float(break_off_mm), float(break_mm), float(seen_mm))
+        return int(count), breaks, seen
+    return _joint_evidence_numpy(p, c, segs, off_mm, near_mm, break_off_mm, break_mm, seen_mm)
+
+
+def _joint_evidence_numpy(p, c, segs, off_mm, near_mm, break_off_mm, break_mm, seen_mm):
+    """The vectorised reference of ``joint_evidence`` (points p (n, 2), corners c (q, 2), posed
+    segments (m, 4))."""
+    breaks = np.zeros(len(c))
+    dc = np.linalg.norm(p[:, None, :] - c[None], axis=2)  # (n, q)
+    seen = np.sum(dc <= seen_mm, axis=0)
+    dmin = np.min(dc, axis=1)
+    zone = dmin <= near_mm
+    if not zone.any():
+        return 0, breaks, seen
     if len(segs):  # only the edges that can be nearest to a point of the zone
         segs = segs[np.min(_segment_distances(c, segs), axis=0) <= near_mm + off_mm]
     pz, dz = p[zone], dc[zone]
@@ -106,6 +122,63 @@ def joint_evidence(points, posed_lines, corners, off_mm: float = 0.15, near_mm: 
         hit = off & (dz[:, k] <= break_mm)
         if hit.any():
             breaks[k] = float(np.max(dz[hit, k]))
+    return count, breaks, seen
+
+
+@njit
+def _segment_distance(px, pz, segs, j):
+    """Distance (mm) of point (px, pz) to segment j of segs (m, 4): ``_segment_distances``' arithmetic."""
+    ax, az = segs[j, 0], segs[j, 1]
+    vx, vz = segs[j, 2] - ax, segs[j, 3] - az
+    L = vx * vx + vz * vz
+    rx, rz = px - ax, pz - az
+    t = (rx * vx + rz * vz) / (L if L > 0.0 else 1.0)
+    if t < 0.0:
+        t = 0.0
+    elif t > 1.0:
+        t = 1.0
+    dx, dz = rx - t * vx, rz - t * vz
+    return math.sqrt(dx * dx + dz * dz)
+
+
+@njit
+def _evidence_kernel(p, c, segs, off_mm, near_mm, break_off_mm, break_mm, seen_mm):
+    """``_joint_evidence_numpy`` in one pass over the points: (count, breaks (q,), seen (q,) int64)."""
+    n, q, m = p.shape[0], c.shape[0], segs.shape[0]
+    breaks = np.zeros(q)
+    seen = np.zeros(q, dtype=np.int64)
+    # only the edges that can be nearest to a point within near_mm of a corner
+    keep = np.zeros(m, dtype=np.bool_)
+    for j in range(m):
+        for k in range(q):
+            if _segment_distance(c[k, 0], c[k, 1], segs, j) <= near_mm + off_mm:
+                keep[j] = True
+                break
+    dk = np.empty(q)
+    count = 0
+    for i in range(n):
+        dmin = np.inf
+        for k in range(q):
+            dx, dz = p[i, 0] - c[k, 0], p[i, 1] - c[k, 1]
+            dk[k] = math.sqrt(dx * dx + dz * dz)
+            if dk[k] <= seen_mm:
+                seen[k] += 1
+            if dk[k] < dmin:
+                dmin = dk[k]
+        if not dmin <= near_mm:
+            continue
+        d = np.inf
+        for j in range(m):
+            if keep[j]:
+                dj = _segment_distance(p[i, 0], p[i, 1], segs, j)
+                if dj < d:
+                    d = dj
+        if dmin > break_mm and d > off_mm:
+            count += 1
+        if d > break_off_mm:
+            for k in range(q):
+                if dk[k] <= break_mm and dk[k] > breaks[k]:
+                    breaks[k] = dk[k]
     return count, breaks, seen
 
 
