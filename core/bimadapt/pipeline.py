@@ -145,12 +145,14 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     tracked = last = None  # (scene pose, score per point) of the previous profile, in its view's plane
     from .match.bnb import SubWindow, inside_window
 
-    for i in range(P):
-        if i not in todo:
-            continue
-        t_start, c_start = time.perf_counter(), time.thread_time()
-        T = scan.poses[i]
-        view = views.view_at(T)
+    # the per-pose part of the expected views at once (vectorised), shared out over the profiles
+    t_batch, c_batch = time.perf_counter(), time.thread_time()
+    order = [i for i in range(P) if i in todo]
+    views.prepare(scan.poses[order])
+    t_batch, c_batch = (time.perf_counter() - t_batch) / max(1, len(order)), (time.thread_time() - c_batch) / max(1, len(order))
+    for n_i, i in enumerate(order):
+        t_start, c_start = time.perf_counter() - t_batch, time.thread_time() - c_batch
+        view = views.view_of(n_i)
         model = view.model
         if not all(w in model for w in ids):
             secs[i] = time.perf_counter() - t_start

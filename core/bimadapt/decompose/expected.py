@@ -118,23 +118,87 @@ class ExpectedViews:
     def _relative(self, T_world_sensor):
         """The pose relative to the designed joint frame, shifted along g so its emitter lies on the
         joint frame's x-y plane through s = 0 (a uniform joint's symmetry), (4, 4)."""
-        s = station_of(self.joint, T_world_sensor)
+        return self._relative_many(np.asarray(T_world_sensor, dtype=np.float64)[None])[0]
+
+    def _relative_many(self, T):
+        """``_relative`` of poses T (P, 4, 4) at once, (P, 4, 4)."""
         if self._T_joint_world is None:
             self._T_joint_world = invert(self.joint.T_world_joint)
+        s = (T[:, :3, 3] - self.joint.T_world_joint[:3, 3]) @ self.joint.direction  # station_of
         # frame_at(s)^-1 = translation(-s along the joint frame's z) @ T_joint_world
-        rel = self._T_joint_world @ np.asarray(T_world_sensor, dtype=np.float64)
-        rel[2, 3] -= s
+        rel = np.matmul(self._T_joint_world, T)
+        rel[:, 2, 3] -= s
         return rel
 
     def _key(self, rel):
+        return self._keys(rel[None])[0]
+
+    def _keys(self, rel):
+        """Cache keys of relative poses rel (P, 4, 4): a list of P tuples."""
         # orientation: the small rotation from the first pose's (vee of its skew part), in reuse_deg
         # cells; position: the emitter in the joint's x-y plane (g removed by the shift), reuse_mm cells
         if self._R0 is None:
-            self._R0 = rel[:3, :3].copy()
-        A = self._R0.T @ rel[:3, :3]
-        w = 0.5 * np.array([A[2, 1] - A[1, 2], A[0, 2] - A[2, 0], A[1, 0] - A[0, 1]])
+            self._R0 = rel[0, :3, :3].copy()
+        A = np.matmul(self._R0.T, rel[:, :3, :3])
+        w = 0.5 * np.stack([A[:, 2, 1] - A[:, 1, 2], A[:, 0, 2] - A[:, 2, 0], A[:, 1, 0] - A[:, 0, 1]], axis=1)
         q_mm, q_rad = self.reuse_mm, np.radians(self.reuse_deg)
-        return (*(int(v) for v in np.floor(w / q_rad)), int(np.floor(rel[0, 3] / q_mm)), int(np.floor(rel[1, 3] / q_mm)))
+        k = np.column_stack([np.floor(w / q_rad), np.floor(rel[:, 0, 3] / q_mm), np.floor(rel[:, 1, 3] / q_mm)])
+        return [tuple(int(v) for v in row) for row in k.astype(np.int64)]
+
+    def prepare(self, poses) -> None:
+        """Compute the per-pose part of ``view_at`` for poses (P, 4, 4) at once (vectorised: a scan's
+        profiles), for ``view_of(i)`` to use; the views themselves are cast when first asked for."""
+        T = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+        self._batch = {"T": T, "maps": {}}
+        if self.uniform:
+            rel = self._relative_many(T)
+            keys = self._keys(rel)
+            groups: dict = {}
+            for i, k in enumerate(keys):
+                groups.setdefault(k, []).append(i)
+            self._batch.update(rel=rel, keys=keys, groups={k: np.asarray(v) for k, v in groups.items()})
+
+    def view_of(self, i: int) -> ExpectedView:
+        """The ExpectedView of pose ``i`` of the last ``prepare`` (the same view as ``view_at``)."""
+        b = self._batch
+        if not self.uniform:
+            return ExpectedView(None, self.cast(b["T"][i]), b["T"][i])
+        key = b["keys"][i]
+        view = self._reference(key, b["rel"][i])
+        maps = b["maps"]
+        if i not in maps:  # the in-plane maps of every pose of this key at once
+            idx = b["groups"][key]
+            for j, m in zip(idx.tolist(), self._to_reference(key, b["rel"][idx])):
+                maps[j] = m
+        return ExpectedView(view.key, view.model, view.T_world_reference, maps[i])
+
+    def _reference(self, key, rel) -> ExpectedView:
+        """The cached view of ``key``, cast from ``rel`` (4, 4) shifted to the joint's middle when new."""
+        hit = self._cache.get(key)
+        if hit is None:
+            # cast from the pose shifted to the joint's middle: a plane that is not normal to the
+            # joint cuts the workpieces' end faces near the ends, which the other poses of the cell
+            # would not see
+            T_ref = self.joint.frame_at(0.5 * self.joint.length_mm) @ rel
+            hit = self._cache[key] = (rel, ExpectedView(key, self.cast(T_ref), T_ref), invert(rel))
+        return hit[1]
+
+    def _to_reference(self, key, rel) -> list:
+        """Pose2D per relative pose rel (n, 4, 4) of ``key``'s cell: the map of its scan plane's
+        points into the reference's."""
+        rel_ref, _, ref_rel = self._cache[key]
+        # shift along g (the joint frame's z) so that the pose lies in the reference's scan plane
+        y_ref = rel_ref[:3, 1]
+        a = -((rel[:, :3, 3] - rel_ref[:3, 3]) @ y_ref) / float(y_ref[2])
+        t = rel[:, :3, 3].copy()
+        t[:, 2] += a
+        # T_reference_profile = ref_rel @ shifted (profile points -> reference plane): the rows of
+        # its x and z only
+        Rr = ref_rel[(0, 2), :3]
+        txz = t @ Rr.T + ref_rel[(0, 2), 3]
+        cs = rel[:, :3, 0] @ Rr.T
+        th = np.degrees(np.arctan2(cs[:, 1], cs[:, 0]))
+        return [Pose2D(float(x), float(z), float(h)) for (x, z), h in zip(txz, th)]
 
     def view_at(self, T_world_sensor) -> ExpectedView:
         """The ExpectedView of a profile recorded at ``T_world_sensor`` (4, 4)."""
@@ -143,26 +207,8 @@ class ExpectedViews:
             return ExpectedView(None, self.cast(T), T)
         rel = self._relative(T)
         key = self._key(rel)
-        hit = self._cache.get(key)
-        if hit is None:
-            # cast from the pose shifted to the joint's middle: a plane that is not normal to the
-            # joint cuts the workpieces' end faces near the ends, which the other poses of the cell
-            # would not see
-            T_ref = self.joint.frame_at(0.5 * self.joint.length_mm) @ rel
-            hit = self._cache[key] = (rel, ExpectedView(key, self.cast(T_ref), T_ref), invert(rel))
-        rel_ref, view, ref_rel = hit
-        # shift along g (the joint frame's z) so that the pose lies in the reference's scan plane
-        y_ref = rel_ref[:3, 1]
-        a = -float(y_ref @ (rel[:3, 3] - rel_ref[:3, 3])) / float(y_ref[2])
-        t = rel[:3, 3].copy()
-        t[2] += a
-        # T_reference_profile = ref_rel @ shifted (profile points -> reference plane): the rows of
-        # its x and z only
-        Rr = ref_rel[(0, 2), :3]
-        tx, tz = Rr @ t + ref_rel[(0, 2), 3]
-        c0, s0 = Rr @ rel[:3, 0]
-        return ExpectedView(view.key, view.model, view.T_world_reference,
-                            Pose2D(float(tx), float(tz), math.degrees(math.atan2(s0, c0))))
+        view = self._reference(key, rel)
+        return ExpectedView(view.key, view.model, view.T_world_reference, self._to_reference(key, rel[None])[0])
 
     def model_at(self, T_world_sensor) -> dict:
         """dict object id -> list of (k, 2) visible polylines, sensor (x, z) mm, at the pose (the
