@@ -119,6 +119,8 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     whole search's poses within the small window around it (bnb.SubWindow: the same optimum when it
     lies there), and searches the whole window when that fails, its optimum lies at the small
     window's border or it scores less than TRACK_MIN_SCORE_RATIO of the previous profile per point.
+    With ``scene_track_near`` it first searches a smaller window around it (the same optimum when
+    that lies inside it, away from its border), then the small window.
     """
     spec = sensor_of(scan, spec)
     views = ExpectedViews(scene, joint, spec, options.reuse_mm, options.reuse_deg)
@@ -143,6 +145,7 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     spacing = _spacing(spec, scan)
     track = matcher.assoc.scene_track if method == "default" else None
     tracked = last = None  # (scene pose, score per point) of the previous profile, in its view's plane
+    near = matcher.assoc.scene_track_near if track is not None else None
     from .match.bnb import SubWindow, inside_window
 
     # the per-pose part of the expected views at once (vectorised), shared out over the profiles
@@ -169,14 +172,18 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
         t0 = time.perf_counter()
         result = None
         if tracked is not None:
-            # the scene search around the previous profile's scene pose; the whole window when that
-            # fails, its optimum lies at the local window's border or scores clearly less per point
-            part = SubWindow(track.x_mm, track.z_mm, track.theta_deg, around=tracked[0],
-                             whole=matcher.assoc.scene.window)
-            result = matcher.fit(prepared[key], pts, None, part)
-            sf = matcher.scene_fit
-            if not (sf.ok and inside_window(prepared[key].tables.scene, tracked[0], sf.pose, track)
-                    and sf.score / sf.n_points >= TRACK_MIN_SCORE_RATIO * tracked[1]):
+            # the scene search in the near window around the previous profile's scene pose, then in
+            # the small one; the whole window when that fails, its optimum lies at the local window's
+            # border or scores clearly less per point
+            for win in (near, track):
+                if win is None:
+                    continue
+                part = SubWindow(win.x_mm, win.z_mm, win.theta_deg, around=tracked[0], whole=matcher.assoc.scene.window)
+                result = matcher.fit(prepared[key], pts, None, part)
+                sf = matcher.scene_fit
+                if (sf.ok and inside_window(prepared[key].tables.scene, tracked[0], sf.pose, win)
+                        and sf.score / sf.n_points >= TRACK_MIN_SCORE_RATIO * tracked[1]):
+                    break
                 result = None
         if result is None:
             result = matcher.fit(prepared[key], pts)

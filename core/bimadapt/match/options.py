@@ -226,6 +226,10 @@ class AssociationOptions:
     whole search within this window of the previous profile's scene pose (neighbouring profiles see
     nearly the same scene; bnb.SubWindow), and all of ``scene.window`` when that fails or its
     optimum lies at the window's border. None: the whole window for every profile."""
+    scene_track_near: SearchWindow | None = field(default_factory=lambda: SearchWindow(3.0, 3.0, 2.0))
+    """With ``scene_track``: the window searched first around the previous profile's scene pose (its
+    optimum kept when it lies inside, away from its border: the small window's then), a tenth of
+    its poses; None: the small window only."""
 
     def with_(self, **kw) -> "AssociationOptions":
         return replace(self, **kw)
