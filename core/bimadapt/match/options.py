@@ -77,7 +77,9 @@ class RefineOptions:
     """Sub-cell Gauss-Newton / Levenberg-Marquardt on point-to-model distances.
 
     gate_mm : initial inlier gate (a point farther from the model is ignored); shrinks by
-        ``gate_shrink`` per iteration down to ``gate_sigmas`` * sigma.
+        ``gate_shrink`` per iteration down to ``gate_sigmas`` * sigma (never below 3 x the RMS of
+        the points within it); an iteration whose step is below ``gate_jump`` of the gate (the fit
+        has settled at that gate) drops it to that floor at once (0: halve it every time).
     max_iterations, step_tol : stop when the update is below step_tol (mm and deg alike).
     lambda0 : initial LM damping relative to the Hessian's diagonal.
     silhouettes : add the edge brackets (the object's boundary vertices lie between its last return and
@@ -113,6 +115,7 @@ class RefineOptions:
     gate_mm: float = 2.0
     gate_shrink: float = 0.5
     gate_sigmas: float = 4.0
+    gate_jump: float = 0.05
     max_iterations: int = 12
     step_tol: float = 1e-5
     lambda0: float = 1e-6

@@ -50,7 +50,8 @@ FP_FLOOR_SD = 19  # a bracket's smallest sigma (mm)
 FP_FOCUS_RADIUS = 20  # brackets act on face ends within this of the focus points (mm)
 FP_EDGE_BEHIND_SIGMAS = 21  # a last return this many sigmas behind its face widens its bracket
 FP_SIGHT = 22  # the profiler's field of view and camera image (brackets.SIGHT_*), N_SIGHT slots
-N_PARAMS = FP_SIGHT + N_SIGHT
+FP_GATE_JUMP = FP_SIGHT + N_SIGHT  # a step below this fraction of the gate: the gate drops to its floor
+N_PARAMS = FP_GATE_JUMP + 1
 
 
 @njit
@@ -328,6 +329,7 @@ def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus, bsegs, ioff, iids, 
             return x, z, th, cov, cx, cz, n_in, rss, it, 2
         delta = -np.linalg.solve(Ad, b)
         sc = max(abs(delta[0]), abs(delta[1]), abs(delta[2]) * rv_max) / gate
+        settled = sc < fp[FP_GATE_JUMP]  # converged at this gate: no point in halving it step by step
         if sc > 1.0:
             delta = delta / sc
         # rotate by delta[2] about the centre, then translate
@@ -342,7 +344,7 @@ def _refine_kernel(px, pz, bp, obo, oro, segs, P, fp, focus, bsegs, ioff, iids, 
         if (gate <= gate_floor * (1.0 + 1e-12) and small) or it >= max_it:
             final = True
         else:
-            ng = gate * shrink
+            ng = gate_floor if settled else gate * shrink
             rs = 3.0 * math.sqrt(rss / max(n_in, 1))
             if rs > ng:
                 ng = rs
@@ -541,6 +543,7 @@ def static_params(options: RefineOptions, focus_radius_mm: float = 10.0) -> np.n
     fp[FP_LAMBDA], fp[FP_MIN_INLIERS] = options.lambda0, options.min_inliers
     fp[FP_FLOOR_SD], fp[FP_FOCUS_RADIUS] = TOL.length_mm, focus_radius_mm
     fp[FP_EDGE_BEHIND_SIGMAS] = options.edge_behind_sigmas
+    fp[FP_GATE_JUMP] = options.gate_jump
     fp[FP_SIGHT + SIGHT_CAMERA_MARGIN] = options.camera_margin_mm
     if options.field_of_view is not None:
         fp[FP_SIGHT + SIGHT_FOV] = 1.0
