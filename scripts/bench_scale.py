@@ -66,6 +66,8 @@ def main(argv=None) -> int:
     for s, label in zip([s for s in steps if s["step"] == "perceive"], ("perceive 3 profiles", "perceive all", "perceive 400 traced")):
         s["step"] = label
     rec["memory_steps"] = steps
+    # resetting the peak per step resets the one getrusage reads too: the process's peak is theirs
+    rec["process_peak_rss_mb"] = max([rec["process_peak_rss_mb"]] + [s["peak_mb"] for s in steps if s.get("peak_mb")])
     text = json.dumps(rec, indent=1)
     print(text)
     if a.json:
