@@ -114,13 +114,74 @@ def import_time(model, scan, out) -> float:
     return total / 1e6
 
 
+def cast_engines(model, scan, repeats: int = 5) -> dict:
+    """The ray casts of the expected views, one per profile pose (no view reused: 61 casts), recorded
+    once and replayed on embreex (RayCaster.cast, the product's engine; and its bare
+    ``EmbreeScene.run``) and on Open3D's RaycastingScene (the engine before: scene built once, the
+    same float32 rays, its bare ``cast_rays``, on its worker threads). Best of ``repeats`` passes, wall
+    and process CPU s (Open3D casts on all cores, embreex on the calling thread)."""
+    import numpy as np
+    import open3d as o3d
+
+    from bimadapt.decompose.expected import ExpectedViews
+    from bimadapt.decompose.raycast import RayCaster
+    from bimadapt.model import load_model
+    from bimadapt.sense.scanfile import read_scan
+
+    scene, sc = load_model(model), read_scan(scan)
+    joint = scene.only_joint()
+    from bimadapt.sense.provenance import sensor_of
+
+    views = ExpectedViews(scene, joint, sensor_of(sc, None))
+    rays, cast = [], views.caster.cast
+
+    def record(o, d):
+        rays.append((np.array(o, dtype=np.float64), np.array(d, dtype=np.float64)))
+        return cast(o, d)
+
+    views.caster.cast = record
+    for T in sc.poses:
+        views.cast(T)
+    caster = RayCaster(scene.objects)
+    o3 = o3d.t.geometry.RaycastingScene()
+    for v, f in caster.meshes.values():
+        o3.add_triangles(o3d.core.Tensor((v - caster.centre).astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
+    f32 = [(np.ascontiguousarray(o - caster.centre, dtype=np.float32),
+            np.ascontiguousarray(d / np.linalg.norm(d, axis=1)[:, None], dtype=np.float32)) for o, d in rays]
+    o3_rays = [o3d.core.Tensor(np.hstack([o, d])) for o, d in f32]
+    o3.cast_rays(o3_rays[0])  # Open3D commits its BVH on the first cast
+    caster._scene.run(*f32[0], output=1)
+
+    def best(fn):
+        out = []
+        for _ in range(repeats):
+            w, c = time.perf_counter(), time.process_time()
+            fn()
+            out.append((time.perf_counter() - w, time.process_time() - c))
+        return min(x for x, _ in out), min(y for _, y in out)
+
+    res = {"casts": len(rays), "rays": int(sum(len(o) for o, _ in rays))}
+    res["embreex_caster_s"] = best(lambda: [caster.cast(o, d) for o, d in rays])
+    res["embreex_run_s"] = best(lambda: [caster._scene.run(o, d, output=1) for o, d in f32])
+    res["open3d_cast_rays_s"] = best(lambda: [o3.cast_rays(r) for r in o3_rays])
+    return res
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--engines", action="store_true",
+                    help="only compare the ray-casting engines (embreex, Open3D) on the expected views' casts")
     args = ap.parse_args(argv)
     folder = Path(tempfile.mkdtemp(prefix="bench-latency-"))
     model, scan = make_joint(folder)
+    if args.engines:
+        res = cast_engines(model, scan)
+        print(json.dumps(res) if args.json else
+              f"expected views' casts: {res['casts']} casts, {res['rays']} rays; best of 5, wall / process CPU s\n"
+              + "\n".join(f"  {k[:-2]:<20} {w:.3f} / {c:.3f}" for k, (w, c) in ((k, v) for k, v in res.items() if k.endswith("_s"))))
+        return 0
     fresh_run(model, scan, folder / "fresh0")  # numba's disk cache, the OS file cache
     fresh = [fresh_run(model, scan, folder / f"fresh{k + 1}") for k in range(args.runs)]
     timings = json.loads((folder / f"fresh{args.runs}" / "plan.json").read_text())["timings_s"]

@@ -1,9 +1,11 @@
 """Ray casting against the scene's meshes: the one engine behind visibility and profile simulation.
 
 The robot "uses ray casting to isolate the surfaces of the objects it expects to see in its data"
-(seed section 4.3.4, after Lundeen et al. [67]). A RayCaster wraps Open3D's
-``open3d.t.geometry.RaycastingScene`` (an Embree BVH): build it once for a set of named meshes,
-then cast any number of rays, vectorised.
+(seed section 4.3.4, after Lundeen et al. [67]). A RayCaster wraps Intel Embree 4 through
+``embreex`` (a robust-traversal BVH scene; both faces of a triangle are hit, a ray runs from t = 0
+to infinity): build it once for a set of named meshes, then cast any number of rays. embreex
+imports in milliseconds; Open3D's ``RaycastingScene`` (the same Embree kernels, the engine before)
+pulls its visualisation stack in at import (1.3 s) and stays the reference of the tests only.
 
 Precision: Embree works in float32. To keep millimetre scenes far from the world origin (site
 coordinates) accurate, vertices and ray origins are shifted by the scene's bounding-box centre
@@ -92,7 +94,8 @@ class RayCaster:
     """
 
     def __init__(self, objects: Mapping):
-        import open3d as o3d
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
 
         if not isinstance(objects, Mapping) or len(objects) == 0:
             raise ValueError("objects: expected a non-empty mapping id -> mesh")
@@ -102,13 +105,12 @@ class RayCaster:
             self.meshes[str(k)] = mesh_arrays(objects[k], name=str(k))
         allv = np.vstack([v for v, _ in self.meshes.values()])
         self.centre = 0.5 * (allv.min(axis=0) + allv.max(axis=0))
-        self._scene = o3d.t.geometry.RaycastingScene()
-        self._gid_to_index = {}
+        self._scene = rtcore_scene.EmbreeScene(robust=True)
         tri_v0, tri_n, offsets = [], [], [0]
-        for i, (v, f) in enumerate(self.meshes.values()):
-            vl = (v - self.centre).astype(np.float32)
-            gid = self._scene.add_triangles(o3d.core.Tensor(vl), o3d.core.Tensor(f.astype(np.uint32)))
-            self._gid_to_index[int(gid)] = i
+        for v, f in self.meshes.values():
+            # Embree numbers the geometries of a scene 0, 1, ... in the order they are attached
+            TriangleMesh(self._scene, np.ascontiguousarray(v - self.centre, dtype=np.float32),
+                         np.ascontiguousarray(f, dtype=np.int32))
             a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
             n = np.cross(b - a, c - a)
             ln = np.linalg.norm(n, axis=1, keepdims=True)
@@ -116,9 +118,6 @@ class RayCaster:
             tri_v0.append(a)
             tri_n.append(n)
             offsets.append(offsets[-1] + len(f))
-        self._gid_lut = np.full(max(self._gid_to_index) + 1, MISS, dtype=np.int64)
-        for g, i in self._gid_to_index.items():
-            self._gid_lut[g] = i
         self._tri_v0 = np.vstack(tri_v0)
         self._tri_n = np.vstack(tri_n)
         self._tri_offset = np.asarray(offsets, dtype=np.int64)
@@ -149,8 +148,6 @@ class RayCaster:
         origins : (n, 3) float, mm, world. directions : (n, 3) float, world, any non-zero length
         (normalised here; t is in mm). Returns RayHits with (n,) t, index, triangle, (n, 3) normal.
         """
-        import open3d as o3d
-
         o = np.asarray(origins, dtype=np.float64)
         d = np.asarray(directions, dtype=np.float64)
         if o.ndim != 2 or o.shape[1] != 3:
@@ -164,15 +161,13 @@ class RayCaster:
         if not np.all(ln > 0) or not np.all(np.isfinite(o)):
             raise ValueError("directions: every ray needs a finite origin and a non-zero direction")
         d = d / ln[:, None]
-        rays = np.hstack([o - self.centre, d]).astype(np.float32)
-        ans = self._scene.cast_rays(o3d.core.Tensor(rays))
-        gid = ans["geometry_ids"].numpy().astype(np.int64)
-        prim = ans["primitive_ids"].numpy().astype(np.int64)
-        hit = gid != o3d.t.geometry.RaycastingScene.INVALID_ID
-        index = np.full(n, MISS, dtype=np.int64)
-        index[hit] = self._gid_lut[gid[hit]]
-        tri = np.full(n, -1, dtype=np.int64)
-        tri[hit] = prim[hit]
+        ans = self._scene.run(np.ascontiguousarray(o - self.centre, dtype=np.float32),
+                              np.ascontiguousarray(d, dtype=np.float32), output=1)
+        gid = ans["geomID"].astype(np.int64)
+        prim = ans["primID"].astype(np.int64)
+        hit = gid >= 0  # embreex: -1 for a miss
+        index = np.where(hit, gid, MISS)
+        tri = np.where(hit, prim, -1)
         t = np.full(n, np.inf)
         normal = np.zeros((n, 3))
         if np.any(hit):
@@ -181,7 +176,7 @@ class RayCaster:
             # exact float64 distance to the hit triangle's plane
             den = np.einsum("ij,ij->i", nn, d[hit])
             num = np.einsum("ij,ij->i", nn, self._tri_v0[g] - o[hit])
-            t32 = ans["t_hit"].numpy().astype(np.float64)[hit]
+            t32 = ans["tfar"].astype(np.float64)[hit]
             ok = np.abs(den) > np.sin(np.radians(TOL.angle_deg))
             t_exact = np.where(ok, num / np.where(ok, den, 1.0), t32)
             t[hit] = t_exact
