@@ -91,9 +91,6 @@ class Matcher:
         around a believed scene pose (None: the design, the whole window); ``scene_fit`` keeps the
         default method's last scene FitResult."""
         from .associate import model_profile, model_profile_grcsm
-        from .cicp import cicp_match
-        from .icp import icp_match
-        from .options import CicpOptions, IcpOptions
         from .types import no_fit
 
         if self.method == "default":
@@ -105,10 +102,16 @@ class Matcher:
         if self.method in ("seed-grcsm", "mrcsm"):
             r = model_profile_grcsm(prepared, points)
             return r.workpieces if r.ok else {w: no_fit(self.method, len(points), r.message) for w in self.ids}
-        if self.method == "cicp":
+        if self.method == "cicp":  # the baselines' imports (scipy.cluster; open3d) only where asked for
+            from .cicp import cicp_match
+            from .options import CicpOptions
+
             _, comps = cicp_match(prepared, points, components=self.ids,
                                   opts=CicpOptions(sigma_mm=max(self.spec.sigma_range_mm, 0.01)))
             return comps
+        from .icp import icp_match
+        from .options import IcpOptions
+
         lines = [pl for ls in prepared.values() for pl in ls]
         combined = icp_match(lines, points, IcpOptions())
         if not combined.ok:
