@@ -10,7 +10,9 @@ Gocator 2350 simulation (seed 0, a profile every 2 mm: 61 profiles).
   for compiling (a fresh install's first run does: ~20 s, once).
 - warm: one ``python -m bimadapt.hostapi --serve`` process through the host client
   (plugin/client/bimadapt_client.py); one untimed adapt first, then each run's wall time at the
-  client and the server's CPU time (from /proc, Linux).
+  client and the server's CPU time (from /proc, Linux): the same scan again (a designer pressing
+  adapt again; the cuts of the designed meshes are memoised, decompose/section.py), and once each
+  a new scan of the same model (seeds 1..runs: what the process cannot have seen).
 
 Median of ``--runs`` runs each (default 5); also the split of the fresh run's own timings
 (plan.json timings_s: load, perceive, plan, reach, wall) and its import time (wall, from
@@ -18,6 +20,7 @@ Median of ``--runs`` runs each (default 5); also the split of the fresh run's ow
 is printed with them); the targets (issue 17) are 2 s fresh and 0.5 s warm, wall on a quiet machine.
 
     .venv/bin/python scripts/bench_latency.py [--runs 5] [--json]
+    .venv/bin/python scripts/bench_latency.py --engines    # embreex vs Open3D on the expected views' casts
 """
 
 from __future__ import annotations
@@ -41,8 +44,9 @@ LENGTH_MM = 120.0
 STEP_MM = 2.0
 
 
-def make_joint(folder: Path) -> tuple[Path, Path]:
-    """The 120 mm specimen (IFC) and its simulated scan (.npz) in ``folder``."""
+def make_joint(folder: Path, seeds=(0,)) -> tuple[Path, Path]:
+    """The 120 mm specimen (IFC) and its simulated scan (.npz, seed 0) in ``folder``; also
+    scan-SEED.npz for every other seed in ``seeds`` (the warm process's new scans)."""
     import sample_profiles as sp
     from make_samples import designs
 
@@ -61,10 +65,12 @@ def make_joint(folder: Path) -> tuple[Path, Path]:
     model = folder / "specimen_120.ifc"
     write_ifc(model, "specimen_120", elements, joints, schema="IFC4")
     scene = load_model(model)
-    run = simulate_joint(scene, scene.only_joint(), "left-right", "gocator2350", condition="realistic", seed=0,
-                         plan_options=PlanOptions(step_mm=STEP_MM))
-    scan, _ = run.save(folder / "scan.npz", str(model))
-    return model, Path(scan)
+    scans = {}
+    for seed in seeds:
+        run = simulate_joint(scene, scene.only_joint(), "left-right", "gocator2350", condition="realistic", seed=seed,
+                             plan_options=PlanOptions(step_mm=STEP_MM))
+        scans[seed], _ = run.save(folder / ("scan.npz" if seed == 0 else f"scan-{seed}.npz"), str(model))
+    return model, Path(scans[seeds[0]])
 
 
 def fresh_run(model, scan, out) -> tuple[float, float]:
@@ -86,19 +92,24 @@ def _cpu_of(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def warm_runs(model, scan, folder: Path, runs: int) -> list[tuple[float, float]]:
+def warm_runs(model, scan, folder: Path, runs: int, new_scans=()) -> tuple[list, list]:
+    """([(wall s, CPU s)] of ``runs`` repeats of the same adapt on the warm process, [the same] of one
+    adapt of each scan in ``new_scans``: the same model, a scan the process has not seen)."""
     import bimadapt_client as bc
 
     py = sys.executable
     bc.adapt(model, None, scan, folder / "warm0", python=py)  # starts the server, loads, compiles
     pid = bc._SERVERS[py].proc.pid
-    out = []
-    for k in range(runs):
+
+    def timed(s, out):
         c, t = _cpu_of(pid), time.perf_counter()
-        bc.adapt(model, None, scan, folder / f"warm{k + 1}", python=py)
-        out.append((time.perf_counter() - t, _cpu_of(pid) - c))
+        bc.adapt(model, None, s, out, python=py)
+        return time.perf_counter() - t, _cpu_of(pid) - c
+
+    same = [timed(scan, folder / f"warm{k + 1}") for k in range(runs)]
+    new = [timed(s, folder / f"warm-new{k + 1}") for k, s in enumerate(new_scans)]
     bc.shutdown()
-    return out
+    return same, new
 
 
 def import_time(model, scan, out) -> float:
@@ -175,7 +186,7 @@ def main(argv=None) -> int:
                     help="only compare the ray-casting engines (embreex, Open3D) on the expected views' casts")
     args = ap.parse_args(argv)
     folder = Path(tempfile.mkdtemp(prefix="bench-latency-"))
-    model, scan = make_joint(folder)
+    model, scan = make_joint(folder, seeds=(0,) if args.engines else tuple(range(args.runs + 1)))
     if args.engines:
         res = cast_engines(model, scan)
         print(json.dumps(res) if args.json else
@@ -185,13 +196,15 @@ def main(argv=None) -> int:
     fresh_run(model, scan, folder / "fresh0")  # numba's disk cache, the OS file cache
     fresh = [fresh_run(model, scan, folder / f"fresh{k + 1}") for k in range(args.runs)]
     timings = json.loads((folder / f"fresh{args.runs}" / "plan.json").read_text())["timings_s"]
-    warm = warm_runs(model, scan, folder, args.runs)
+    warm, warm_new = warm_runs(model, scan, folder, args.runs, [folder / f"scan-{k}.npz" for k in range(1, args.runs + 1)])
     imports = import_time(model, scan, folder / "imports")
     med = lambda xs: statistics.median(xs)  # noqa: E731
     res = {"profiles": json.loads((folder / "fresh1" / "plan.json").read_text())["profiles"], "runs": args.runs,
            "fresh_wall_s": med([w for w, _ in fresh]), "fresh_cpu_s": med([c for _, c in fresh]),
            "warm_wall_s": med([w for w, _ in warm]), "warm_cpu_s": med([c for _, c in warm]),
-           "fresh_imports_s": imports, "fresh_timings_s": timings,
+           "warm_new_scan_wall_s": med([w for w, _ in warm_new]), "warm_new_scan_cpu_s": med([c for _, c in warm_new]),
+           "fresh_imports_s": imports, "fresh_import_share": imports / med([w for w, _ in fresh]),
+           "fresh_timings_s": timings,
            "load_avg_1min": os.getloadavg()[0]}
     if args.json:
         print(json.dumps(res, indent=1))
@@ -199,8 +212,10 @@ def main(argv=None) -> int:
         print(f"adapt, {LENGTH_MM:g} mm joint, {res['profiles']} Gocator profiles, model -> KRL + report "
               f"(median of {args.runs}; load average {res['load_avg_1min']:.1f})")
         print(f"  fresh process   wall {res['fresh_wall_s']:.2f} s   cpu {res['fresh_cpu_s']:.2f} s   "
-              f"(imports {imports:.2f} s wall; numba cache warm)")
-        print(f"  warm core       wall {res['warm_wall_s']:.2f} s   cpu {res['warm_cpu_s']:.2f} s")
+              f"(imports {imports:.2f} s wall, {100 * res['fresh_import_share']:.0f} % of the wall; numba cache warm)")
+        print(f"  warm core       wall {res['warm_wall_s']:.2f} s   cpu {res['warm_cpu_s']:.2f} s   (the same scan again)")
+        print(f"  warm, new scan  wall {res['warm_new_scan_wall_s']:.2f} s   cpu {res['warm_new_scan_cpu_s']:.2f} s   "
+              "(the same model, a scan the process has not seen)")
         print("  fresh run's stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
     return 0
 

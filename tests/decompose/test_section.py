@@ -150,3 +150,31 @@ def test_the_virtual_joint_of_the_seed_puts_workpiece_a_at_negative_joint_x_on_t
     sec = dec.section_at(207.5)
     np.testing.assert_allclose(sec.polylines["A"][0], ring((-212.5, -25), (-12.5, -25), (-12.5, 0), (-212.5, 0)), atol=1e-12)
     np.testing.assert_allclose(sec.polylines["B"][0], ring((12.5, -25), (212.5, -25), (212.5, 0), (12.5, 0)), atol=1e-12)
+
+
+def test_a_repeated_cut_is_answered_from_the_memo_and_a_changed_mesh_is_cut_anew(monkeypatch):
+    import bimadapt.decompose.section as S
+
+    monkeypatch.setattr(S, "_CUTS", type(S._CUTS)())
+    calls = []
+    real = S.chain_segments
+    monkeypatch.setattr(S, "chain_segments", lambda *a, **k: calls.append(1) or real(*a, **k))
+    objs = specimen()
+    T = frame_from_axes([0, 1, 0], [1, 0, 0], [0, 0, -1], [50.0, 0.0, 0.0])  # a scan plane across the joint
+    first = section_in_plane(objs, T, axes=(0, 2))
+    assert len(calls) == 2  # A and B
+    again = section_in_plane(objs, T, axes=(0, 2))
+    assert len(calls) == 2  # both from the memo, the same polylines
+    for k in objs:
+        assert [p.tolist() for p in again.polylines[k]] == [p.tolist() for p in first.polylines[k]]
+        assert again.closed[k] == first.closed[k]
+        assert all(not p.flags.writeable for p in again.polylines[k])
+    # the same object with its vertices moved: keyed by content, so cut again (never stale)
+    objs["A"].vertices[:, 2] -= 5.0
+    moved = section_in_plane(objs, T, axes=(0, 2))
+    assert len(calls) == 3
+    assert moved.polylines["A"][0][:, 1].min() == pytest.approx(first.polylines["A"][0][:, 1].min() + 5.0)  # z down
+    # another plane, other axes, no simplification: other keys
+    section_in_plane(objs, T @ make_pose(t=[0.0, 1.0, 0.0]), axes=(0, 2))
+    section_in_plane(objs, T, axes=(0, 2), simplify=False)
+    assert len(calls) == 3 + 2 + 2

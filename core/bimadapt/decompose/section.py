@@ -32,6 +32,9 @@ Example::
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -212,28 +215,56 @@ def section_in_plane(objects, T_world_plane, axes=(0, 1), station_mm: float = 0.
     if len(axes) != 2 or axes[0] == axes[1] or not all(a in (0, 1, 2) for a in axes):
         raise ValueError(f"axes: expected two distinct axes out of 0, 1, 2, got {axes}")
     normal_axis = 3 - axes[0] - axes[1]
-    import trimesh
-
     meshes = as_trimeshes(objects)
-    Ti = invert(T)
-    n, o = T[:3, normal_axis], T[:3, 3]
     polylines, closed = {}, {}
     for k, mesh in meshes.items():
-        d = (mesh.vertices - o) @ n
-        if d.min() > TOL.length_mm or d.max() < -TOL.length_mm:
-            polylines[k], closed[k] = [], []
-            continue
-        segs = trimesh.intersections.mesh_plane(mesh, n, o)
-        if len(segs) == 0:
-            polylines[k], closed[k] = [], []
-            continue
-        local = segs.reshape(-1, 3) @ Ti[:3, :3].T + Ti[:3, 3]
-        seg2 = local[:, list(axes)].reshape(-1, 2, 2)
-        pl, cl = chain_segments(seg2)
-        if simplify:
-            pl = [simplify_polyline(p, c) for p, c in zip(pl, cl)]
-        polylines[k], closed[k] = pl, cl
+        polylines[k], closed[k] = _cut(mesh, T, axes, normal_axis, simplify)
     return Section(float(station_mm), polylines, closed, T, axes)
+
+
+CUT_MEMO_SIZE = 4096
+"""Cuts kept (object mesh, plane, axes): the same object cut in the same plane again (a reference
+pose's view and the as-perceived mesh at that profile; a warm core process's repeated adapt)."""
+_CUTS: OrderedDict = OrderedDict()
+_CUTS_LOCK = threading.Lock()
+
+
+def _cut(mesh, T, axes, normal_axis, simplify) -> tuple[list, list]:
+    """(polylines, closed) of one trimesh cut by the plane of pose T, memoised by content: the
+    mesh's vertex and face bytes, T's bytes, the axes and ``simplify`` (so never stale). The arrays
+    returned are shared, read-only."""
+    v, f = np.ascontiguousarray(mesh.vertices, dtype=np.float64), np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    h = hashlib.blake2b(v.tobytes(), digest_size=16)
+    h.update(f.tobytes())
+    h.update(np.ascontiguousarray(T, dtype=np.float64).tobytes())
+    key = (h.digest(), v.shape, f.shape, axes, bool(simplify))
+    with _CUTS_LOCK:
+        hit = _CUTS.get(key)
+        if hit is not None:
+            _CUTS.move_to_end(key)
+    if hit is not None:
+        return list(hit[0]), list(hit[1])
+    import trimesh
+
+    n, o = T[:3, normal_axis], T[:3, 3]
+    d = (mesh.vertices - o) @ n
+    pl, cl = [], []
+    if not (d.min() > TOL.length_mm or d.max() < -TOL.length_mm):
+        segs = trimesh.intersections.mesh_plane(mesh, n, o)
+        if len(segs):
+            Ti = invert(T)
+            local = segs.reshape(-1, 3) @ Ti[:3, :3].T + Ti[:3, 3]
+            seg2 = local[:, list(axes)].reshape(-1, 2, 2)
+            pl, cl = chain_segments(seg2)
+            if simplify:
+                pl = [simplify_polyline(p, c) for p, c in zip(pl, cl)]
+    for p in pl:
+        p.setflags(write=False)
+    with _CUTS_LOCK:
+        _CUTS[key] = (tuple(pl), tuple(cl))
+        while len(_CUTS) > CUT_MEMO_SIZE:
+            _CUTS.popitem(last=False)
+    return list(pl), list(cl)
 
 
 def joint_section(objects, joint: Joint, s_mm: float, simplify: bool = True) -> Section:
