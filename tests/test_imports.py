@@ -17,6 +17,7 @@ NOT_ON_ADAPTS_PATH = {
     "scipy.signal": "savgol smoothing routes",
     "scipy.cluster": "CICP baseline",
     "dash": "open3d's visualisation",
+    "pxr": "USD models (this one is IFC)",
 }
 
 
