@@ -190,3 +190,19 @@ def test_geometry_ids_follow_the_mapping_order_for_many_objects(rng):
     o = np.column_stack([x, np.full(12, 4.0), np.full(12, 100.0)])
     hits = caster.cast(o[::-1], np.tile([0.0, 0.0, -1.0], (12, 1)))
     assert [caster.ids[i] for i in hits.index] == [f"b{k:02d}" for k in range(11, -1, -1)]
+
+
+def test_threads_casting_at_once_on_one_caster_get_the_serial_answers(rng):
+    from concurrent.futures import ThreadPoolExecutor
+
+    meshes = {str(i): box(10 * i, -50, -15, 10 * i + 8, 50, 0) for i in range(6)}
+    o = rng.uniform([-10, -60, 50], [70, 60, 200], size=(8, 2000, 3))
+    d = rng.uniform([-10, -60, -15], [70, 60, 0], size=(8, 2000, 3)) - o
+    serial = [RayCaster(meshes).cast(o[k], d[k]) for k in range(8)]
+    caster = RayCaster(meshes)
+    with ThreadPoolExecutor(4) as pool:
+        par = list(pool.map(lambda k: caster.cast(o[k], d[k]), range(8)))
+    for a, b in zip(serial, par):
+        np.testing.assert_array_equal(a.index, b.index)
+        np.testing.assert_array_equal(a.triangle, b.triangle)
+        np.testing.assert_array_equal(a.t, b.t)

@@ -121,6 +121,9 @@ class RayCaster:
         self._tri_v0 = np.vstack(tri_v0)
         self._tri_n = np.vstack(tri_n)
         self._tri_offset = np.asarray(offsets, dtype=np.int64)
+        # embreex builds the BVH on the first cast: do it here, so threads casting at once (a batch
+        # on threads) never race to commit one scene
+        self._scene.run(np.zeros((1, 3), np.float32), np.array([[0.0, 0.0, 1.0]], np.float32))
         self._trimeshes = None
 
     @property
