@@ -81,6 +81,18 @@ def test_simulating_writes_the_scan_and_its_truth(adapted):
     assert scan.n_profiles == sim["profiles"] == 21 and scan.n_points == sim["points"]
     truth = json.loads(open(sim["truth"], encoding="utf-8").read())
     assert truth["format"] == "bimadapt-truth" and truth["joint"] == sim["joint"]
+    assert sim["as_built"] == "left-right"  # the default on the specimen's own joint
+
+
+def test_simulating_a_joint_that_is_no_specimen_takes_a_family_that_fits_it(tmp_path):
+    """No as-built given: the tee is not the left-right specimen's joint, so the default is the
+    family built from the model's own sections (defaults.AS_BUILT_CHOICES), not exit code 2."""
+    model = ROOT / "ifc_samples" / "tee_square.ifc"
+    sim = H.run(req("simulate", model=str(model), out=str(tmp_path / "s.npz"), step_mm=40.0, seed=1))
+    assert sim["ok"], sim
+    assert sim["as_built"] == "field" and sim["profiles"] > 0
+    left_right = H.run(req("simulate", model=str(model), out=str(tmp_path / "t.npz"), as_built="left-right"))
+    assert not left_right["ok"] and left_right["exit_code"] == 2 and "does not fit" in left_right["error"]
 
 
 def test_adapting_writes_geometry_json_equal_to_the_answer(adapted):

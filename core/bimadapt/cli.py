@@ -821,7 +821,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     d.add_argument("--model", default=None, help="model (default: the shipped specimen)")
     d.add_argument("--joint", default=None, help="joint id (default: the model's first joint)")
-    d.add_argument("--as-built", default=D.DEFAULT_AS_BUILT, help="the simulated as-built (default left-right)")
+    d.add_argument("--as-built", default=None,
+                   help=f"the simulated as-built (default: {D.as_built_default_text()}; left-right on the shipped specimen)")
     d.add_argument("--json", action="store_true", help="machine-readable summary")
     d.set_defaults(func=_cmd_demo)
     return _with_help(p)

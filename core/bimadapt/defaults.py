@@ -8,16 +8,19 @@ They differ on purpose where the entry points serve different users, documented 
   user what a real cell would deliver.
 - Every simulation defaults to the Gocator 2350 (DEFAULT_SENSOR), the profiler of the seed's
   chapter 4 specimens; ``adapt`` itself has no default sensor: it takes the scan's ``meta.sensor``.
-- The host's ``simulate`` and the demo simulate the left-right specimen (DEFAULT_AS_BUILT); the
-  CLI's ``simulate`` needs ``--as-built``, its ``demo`` takes this default.
+- The host's ``simulate`` and the demo, given no as-built, take the first of AS_BUILT_CHOICES that
+  fits the joint (sense.scenario.default_as_built): the left-right specimen on the specimen's joint
+  (the shipped demo model), else the field family, built from the model's own sections, which fits
+  every joint. The CLI's ``simulate`` needs ``--as-built``.
 """
 
 from __future__ import annotations
 
 DEFAULT_SENSOR = "gocator2350"
 """The profiler a simulation assumes when none is given (sense.profiler preset)."""
-DEFAULT_AS_BUILT = "left-right"
-"""The as-built the host's simulate and the demo generate when none is given (sense.asbuilt)."""
+AS_BUILT_CHOICES = ("left-right", "field")
+"""The as-built a simulation takes when none is given: the first of these families
+(sense.asbuilt) that fits the joint (sense.scenario.fits_joint); the last fits every joint."""
 CLI_SIMULATE_CONDITION = "ideal"
 """``bimadapt simulate --condition``: sensor noise only, for reproducible test scans."""
 HOST_SIMULATE_CONDITION = "realistic"
@@ -26,3 +29,8 @@ DEMO_CONDITION = "realistic"
 """``bimadapt demo`` / demo.run_demo: as the host's."""
 CONDITIONS = ("ideal", "realistic")
 """The simulation conditions (sense.simulate.IDEAL / REALISTIC)."""
+
+
+def as_built_default_text() -> str:
+    """How the default as-built is chosen, in the words every help text uses (plugins included)."""
+    return "the first of " + ", ".join(AS_BUILT_CHOICES) + " that fits the joint"

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .defaults import DEFAULT_AS_BUILT, DEFAULT_SENSOR, DEMO_CONDITION
+from .defaults import DEFAULT_SENSOR, DEMO_CONDITION
 from .errors import ModelFileError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -42,9 +42,12 @@ def _first_reasons(pj, n: int = 2) -> str:
     return "; ".join(f"{m} ({k})" for m, k in c.most_common(n))
 
 
-def run_demo(out_dir, model=None, joint_id=None, sensor: str = DEFAULT_SENSOR, as_built: str = DEFAULT_AS_BUILT,
+def run_demo(out_dir, model=None, joint_id=None, sensor: str = DEFAULT_SENSOR, as_built: str | None = None,
              condition: str = DEMO_CONDITION, seed: int = 1, progress=None) -> dict:
-    """Run the demo; returns a summary dict (``lines`` holds the human-readable summary)."""
+    """Run the demo; returns a summary dict (``lines`` holds the human-readable summary).
+
+    as_built : a generator name or a SPEC.json; None: sense.scenario.default_as_built (left-right
+    on the shipped specimen)."""
     from .decompose.section import JointDecomposition
     from .decompose.visibility import default_line_of_sight, visible_surfaces
     from .model import load_model
@@ -76,8 +79,9 @@ def run_demo(out_dir, model=None, joint_id=None, sensor: str = DEFAULT_SENSOR, a
 
     # the scan of what is really there, then the adaptive loop
     from .pipeline import adapt
-    from .sense.scenario import simulate_joint
+    from .sense.scenario import default_as_built, simulate_joint
 
+    as_built = default_as_built(joint) if as_built is None else as_built
     run = simulate_joint(scene, joint, as_built, spec, condition=condition, seed=seed)
     scan_path = out_dir / f"{Path(str(as_built)).stem}.npz"  # a SPEC.json's scan by its stem, in out_dir
     run.save(scan_path, str(model))

@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .defaults import DEFAULT_AS_BUILT, DEFAULT_SENSOR  # noqa: F401 (the host's defaults: defaults.py)
+from .defaults import DEFAULT_SENSOR  # noqa: F401 (the host's defaults: defaults.py)
 from .defaults import HOST_SIMULATE_CONDITION as DEFAULT_CONDITION
 from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, BimAdaptError
 from .jsonio import json_ready
@@ -225,14 +225,17 @@ def preview(model, joint=None, station_mm=None, sensor: str = DEFAULT_SENSOR) ->
                                                   "T_world_sensor": T.tolist()}, warnings=list(scene.warnings)))
 
 
-def simulate(model, joint=None, out=None, sensor=DEFAULT_SENSOR, as_built: str = DEFAULT_AS_BUILT, seed: int = 0,
+def simulate(model, joint=None, out=None, sensor=DEFAULT_SENSOR, as_built: str | None = None, seed: int = 0,
              condition: str = DEFAULT_CONDITION, step_mm=None) -> dict:
     """Simulate a scan of ``joint`` over an as-built and write OUT (.npz) and its truth (.truth.json).
 
-    sensor : a preset name, a SPEC.json path or a dict of ProfilerSpec fields.
+    sensor : a preset name, a SPEC.json path or a dict of ProfilerSpec fields. as_built : a
+    generator name or a SPEC.json path; None: the first family of defaults.AS_BUILT_CHOICES that
+    fits the joint (sense.scenario.default_as_built: left-right on the specimen's joint, else field).
 
     step_mm : profile spacing, mm (default the joint's metadata). Returns {"scan", "truth", "profiles",
-    "points", "joint", "warnings"} (warnings: the model's loading warnings for the joint's scene).
+    "points", "joint", "as_built", "warnings"} (as_built: the as-built simulated, by name; warnings:
+    the model's loading warnings for the joint's scene).
     """
     from . import PlanOptions, simulate_joint
 
@@ -241,7 +244,7 @@ def simulate(model, joint=None, out=None, sensor=DEFAULT_SENSOR, as_built: str =
     from .atomic import check_output_path
     from .sense.scanfile import truth_path
 
-    inputs = [model] + ([as_built] if str(as_built).lower().endswith(".json") else [])
+    inputs = [model] + ([as_built] if as_built is not None and str(as_built).lower().endswith(".json") else [])
     check_output_path(out, inputs, (".npz",), "out")
     check_output_path(truth_path(out), inputs, (), "out (its truth file)")
     spec = _sensor(sensor)
@@ -253,7 +256,7 @@ def simulate(model, joint=None, out=None, sensor=DEFAULT_SENSOR, as_built: str =
     scan_path, truth = run.save(Path(out), str(model))
     return {"scan": str(Path(scan_path).resolve()), "truth": str(Path(truth).resolve()),
             "profiles": int(run.sim.scan.n_profiles), "points": int(run.sim.scan.n_points), "joint": j.id,
-            "warnings": list(scene.warnings)}
+            "as_built": run.asbuilt.name, "warnings": list(scene.warnings)}
 
 
 def result_geometry(scene, joint, perceived, plan, model, refusals=(), files=None, inputs=None, meshes=None) -> dict:

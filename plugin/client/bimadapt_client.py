@@ -373,7 +373,8 @@ def preview(model, joint=None, station_mm=None, sensor=None, python=None, timeou
 
 def simulate(model, joint, out, sensor=None, as_built=None, seed=None, condition=None, step_mm=None, python=None,
              timeout=None):
-    """Simulate a scan into ``out`` (.npz, with .truth.json): response {"scan", "truth", "profiles", "points"}."""
+    """Simulate a scan into ``out`` (.npz, with .truth.json): response {"scan", "truth", "profiles", "points",
+    "as_built"}; as_built None: the core's default, the first of left-right, field that fits the joint."""
     return request("simulate", python=python, timeout=timeout, model=_path(model), joint=joint, out=_path(out),
                    sensor=sensor, as_built=as_built, seed=None if seed is None else int(seed), condition=condition,
                    step_mm=None if step_mm is None else float(step_mm))

@@ -113,3 +113,15 @@ def test_whether_a_family_fits_is_decided_by_the_joints_kind_and_section_not_its
     with pytest.raises(AsBuiltSpecError, match="families that fit: straight, left-right, up-down, roll, narrow-wide, "
                                                "door-frame, field"):
         as_built_for(spec, spec.only_joint(), "random-joint")
+
+
+def test_the_default_as_built_is_the_first_choice_that_fits_the_joint():
+    from bimadapt.defaults import AS_BUILT_CHOICES
+    from bimadapt.sense.scenario import default_as_built, fits_joint
+
+    spec = load_model(ROOT / "ifc_samples" / "specimen_butt_joint.ifc").only_joint()
+    assert default_as_built(spec) == AS_BUILT_CHOICES[0] == "left-right"
+    for name in ("tee_square.ifc", "lap_bevel.ifc", "butt_square.ifc"):
+        joint = load_model(ROOT / "ifc_samples" / name).only_joint()
+        assert not fits_joint(AB.generate("left-right"), joint)
+        assert default_as_built(joint) == AS_BUILT_CHOICES[-1] == "field", name

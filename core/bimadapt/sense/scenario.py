@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..defaults import AS_BUILT_CHOICES
 from ..errors import AsBuiltSpecError, BimAdaptError
 from ..frames import invert
 from ..model.scene import Joint, Scene
@@ -89,7 +90,10 @@ def _accepts(fn, name: str) -> bool:
 
 
 def as_built_for(scene: Scene, joint: Joint, as_built, seed: int = 0) -> AB.AsBuilt:
-    """The as-built named ``as_built`` (a generator name, or a SPEC.json path / dict) for ``joint``."""
+    """The as-built named ``as_built`` (a generator name, or a SPEC.json path / dict; None:
+    default_as_built) for ``joint``."""
+    if as_built is None:
+        as_built = default_as_built(joint)
     if isinstance(as_built, (dict, Path)) or (isinstance(as_built, str) and as_built.lower().endswith(".json")):
         spec = as_built
         if not isinstance(spec, dict):
@@ -164,6 +168,16 @@ def check_fits_joint(ab: AB.AsBuilt, joint: Joint) -> None:
         f"as-built '{family}' ({own}) does not fit joint {joint.id} "
         f"({_section_text(f'{joint.kind}/{joint.preparation}', joint.corners)}): it would simulate other "
         f"workpieces than the joint's (families that fit: {', '.join(fitting)}, or a SPEC.json with matching params)")
+
+
+def default_as_built(joint: Joint) -> str:
+    """The as-built family a simulation of ``joint`` takes when none is given: the first of
+    defaults.AS_BUILT_CHOICES that fits it (the left-right specimen on the specimen's joint, else
+    the field family, which is built from the model's sections and fits every joint)."""
+    for name in AS_BUILT_CHOICES[:-1]:
+        if _default_fits(name, joint):
+            return name
+    return AS_BUILT_CHOICES[-1]
 
 
 def _default_fits(name: str, joint: Joint) -> bool:

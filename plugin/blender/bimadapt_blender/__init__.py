@@ -69,7 +69,9 @@ class BIMADAPT_Properties(bpy.types.PropertyGroup):
                                              ("METERS", "Metres", "1 unit = 1 m (Bonsai); scene units unchanged")],
                         default="MILLIMETERS")
     force: BoolProperty(name="Force KRL", default=False, description="Write the KRL even when the checks refuse it")
-    as_built: StringProperty(name="As-built", default="left-right", description="Simulated as-built (simulate only)")
+    as_built: StringProperty(name="As-built", default="",
+                              description="Simulated as-built, a generator or SPEC.json (simulate only; empty: the core's "
+                                          "default, the first of left-right, field that fits the joint)")
     seed: IntProperty(name="Seed", default=1, description="Seed of the simulated scan")
     step_mm: FloatProperty(name="Step", default=0.0, min=0.0, description="Profile spacing (mm); 0: the joint's")
     empty_size_mm: FloatProperty(name="Frame size", default=5.0, min=0.01, description="Waypoint empties' size (mm)")
@@ -278,7 +280,7 @@ class BIMADAPT_OT_simulate_scan(bpy.types.Operator):
         if resp is None:
             return {"CANCELLED"}
         p.scan = resp["scan"]
-        self.report({"INFO"}, "%s: %d profiles" % (resp["scan"], resp["profiles"]))
+        self.report({"INFO"}, "%s: %d profiles of %s" % (resp["scan"], resp["profiles"], resp.get("as_built", "?")))
         return {"FINISHED"}
 
 

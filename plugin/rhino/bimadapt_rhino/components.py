@@ -123,7 +123,8 @@ def joint_preview(model, joint, station_mm=None, python=None):
 
 def simulate_scan(model, joint, out, sensor=None, as_built=None, seed=None, step_mm=None, run=False, python=None):
     """Simulate Scan: model, joint, out (the scan .npz to write), sensor (preset name; None: the
-    default), as_built (SPEC.json or generator name; None: the core's default), seed (int), step_mm
+    default), as_built (SPEC.json or generator name; None: the core's default,
+    the first of left-right, field that fits the joint), seed (int), step_mm
     (profile spacing, mm > 0; None: the joint's metadata) -> scan, truth (paths), profiles (count).
     Runs only while ``run``."""
     if not run:

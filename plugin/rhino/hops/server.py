@@ -273,6 +273,7 @@ def call(op, **args):
 
 def build_app():
     """The Hops app with bimadapt's components registered."""
+    from bimadapt.defaults import as_built_default_text
     from bimadapt_rhino.components import joint_lines
     from bimadapt_rhino.convert import convert, geometries, tool_frames, verdict_lines
 
@@ -312,7 +313,7 @@ def build_app():
                     category=CATEGORY, subcategory=SUBCATEGORY,
                     inputs=[model_in, joint_in, text("Out", "O", "Path of the scan .npz to write."),
                             text("Sensor", "P", "Profiler preset (empty: the default)."),
-                            text("AsBuilt", "A", "As-built SPEC.json or generator (empty: as designed)."),
+                            text("AsBuilt", "A", "As-built SPEC.json or generator (empty: %s)." % as_built_default_text()),
                             hs.HopsInteger("Seed", "R", "Random seed (negative: the core's default)."),
                             hs.HopsNumber("Step", "D", "Profile spacing, mm (0 or negative: the joint's metadata).")],
                     outputs=[text("Scan", "S", "Path of the scan .npz."), text("Truth", "T", "Path of its ground truth."),
