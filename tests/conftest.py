@@ -1,6 +1,8 @@
 """Shared test setup: helpers importable from tests/, host-only paths skipped, seeded randomness."""
 
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -8,6 +10,12 @@ import pytest
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
 sys.path.insert(0, str(TESTS))
+
+# The cache folder of derived data (bimadapt.disk_cache) is a temporary one for the whole session, set
+# before any test runs so that subprocesses (the CLI, the host, Dask workers) inherit it: tests never
+# write into the user's ~/.cache or $XDG_CACHE_HOME. A test that needs its own sets it again.
+_CACHE = tempfile.TemporaryDirectory(prefix="bimadapt-test-cache-")
+os.environ["BIMADAPT_CACHE_DIR"] = _CACHE.name
 
 # Host-only code (runs inside Rhino/Grasshopper) cannot be imported here; tests skip it by path.
 collect_ignore_glob = ["**/rhino_host/**"]
