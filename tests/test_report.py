@@ -120,7 +120,12 @@ def test_the_3d_view_holds_the_design_the_perceived_workpieces_the_toolpath_and_
 
     res, _ = gappy
     html = res.files["report.html"].read_text()
-    assert "<model-viewer" in html and "customElements.define" in html  # the viewer itself, inlined
+    assert "<model-viewer" in html
+    # the viewer itself, inlined: gzip in base64, byte for byte the installed script
+    import gzip
+
+    packed = re.search(r'<script id="view3d-viewer" type="application/gzip;base64">([^<]+)</script>', html).group(1)
+    assert gzip.decompress(base64.b64decode(packed)) == report.viewer_script_path().read_bytes()
     assert not re.search(r'<script[^>]+src=', html), "no external script"
     glb = base64.b64decode(re.search(r'src="data:model/gltf-binary;base64,([^"]+)"', html).group(1))
     # the viewer fetches decoders from a CDN only for compressed models (Draco, KTX2, meshopt): none here
@@ -135,6 +140,22 @@ def test_the_3d_view_holds_the_design_the_perceived_workpieces_the_toolpath_and_
         assert any(n.startswith(a) for n in names), (a, sorted(names)[:10])
     assert {f"deviation:{i}" for i in np.flatnonzero(pj.ok)} <= names
     assert {"unusable:0", "unusable:3"} <= names
+
+
+def test_the_packed_viewer_is_made_once_and_a_damaged_cached_copy_is_made_again(tmp_path, monkeypatch):
+    import gzip
+
+    monkeypatch.setenv("BIMADAPT_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(report, "_VIEWER_GZ", {})
+    js = tmp_path / "viewer.js"
+    js.write_bytes(b"customElements.define('x-y', class extends HTMLElement {});\n" * 200)
+    first = report.viewer_gzip(js)
+    assert gzip.decompress(first) == js.read_bytes()
+    (cached,) = (tmp_path / "cache" / "viewer").iterdir()
+    assert cached.read_bytes() == first
+    cached.write_bytes(first[:-9])  # damaged on disk
+    monkeypatch.setattr(report, "_VIEWER_GZ", {})
+    assert report.viewer_gzip(js) == first and cached.read_bytes() == first
 
 
 def test_the_report_is_still_written_with_a_note_when_the_viewer_is_missing(gappy, tmp_path, monkeypatch):

@@ -565,8 +565,9 @@ def viewer_script_path():
 
 def view3d_html(scene, joint, perceived, fill_plan, meshes=None) -> str:
     """The report's 3D view: the result as an embedded glTF (execute/gltf.py) in Google's
-    <model-viewer> web component, its script inlined, so the page works offline. Without the
-    viewer's script (not installed) one line says so and how to install it."""
+    <model-viewer> web component, its script inlined (gzip, base64: viewer_gzip), so the page works
+    offline and alone. Without the viewer's script (not installed) one line says so and how to
+    install it."""
     import base64
 
     if scene is None:
@@ -578,7 +579,7 @@ def view3d_html(scene, joint, perceived, fill_plan, meshes=None) -> str:
     from .execute.gltf import deviation_colour, result_glb
 
     glb, scale = result_glb(scene, joint, perceived, fill_plan, meshes=meshes)
-    js = path.read_text(encoding="utf-8").replace("</script", "<\\/script")
+    packed = base64.b64encode(viewer_gzip(path)).decode("ascii")
     stops = ", ".join("rgb({:.0f},{:.0f},{:.0f}) {:.0f}%".format(*(255 * np.array(deviation_colour(f * scale, scale)[:3])), 100 * f)
                       for f in np.linspace(0, 1, 6))
     tol = joint.construction.position_mm.upper
@@ -594,4 +595,55 @@ def view3d_html(scene, joint, perceived, fill_plan, meshes=None) -> str:
             f'camera-target="0m 0m 0m" camera-orbit="-35deg 50deg {radius:.3f}m" min-camera-orbit="auto auto 0.005m" '
             f'style="width:100%;height:520px;background:#f4f4f4" '
             f'src="data:model/gltf-binary;base64,{base64.b64encode(glb).decode("ascii")}"></model-viewer>\n{legend}\n'
-            f'<script type="module">{js}</script>')
+            f'<script id="view3d-viewer" type="application/gzip;base64">{packed}</script>\n'
+            f'<script type="module">{_UNPACK_VIEWER}</script>')
+
+
+_UNPACK_VIEWER = (
+    'const v = document.getElementById("view3d"), z = document.getElementById("view3d-viewer");'
+    'if (typeof DecompressionStream === "undefined") {'
+    ' v.insertAdjacentHTML("afterend", "<p id=\\"view3d-missing\\">3D view: this browser cannot unpack its viewer'
+    ' (DecompressionStream); open the report in a current one</p>"); }'
+    'else { const b = Uint8Array.from(atob(z.textContent.trim()), c => c.charCodeAt(0));'
+    ' const js = await new Response(new Blob([b]).stream().pipeThrough(new DecompressionStream("gzip"))).text();'
+    ' const s = document.createElement("script"); s.type = "module"; s.textContent = js; document.head.append(s); }')
+"""The report's loader of its inlined viewer: the script is stored gzip-compressed in base64 (a third
+of its size) and run as an inline module script once unpacked, so the page needs no file beside it."""
+
+_VIEWER_GZ: dict = {}
+
+
+def viewer_gzip(path) -> bytes:
+    """The viewer's script (``path``) gzip-compressed (level 9, no timestamp: the same bytes every
+    time): from memory, from the cache folder (bimadapt.disk_cache, keyed by the script's SHA-256
+    and checked on read), or compressed (~0.06 s) and stored there."""
+    import gzip
+    import hashlib
+    import zlib
+    from pathlib import Path
+
+    src = Path(path).read_bytes()
+    key = hashlib.sha256(src).hexdigest()
+    if key in _VIEWER_GZ:
+        return _VIEWER_GZ[key]
+    from .disk_cache import cache_dir
+
+    where = cache_dir("viewer") / f"{key[:32]}.js.gz"
+    packed = None
+    try:
+        packed = where.read_bytes()
+        if gzip.decompress(packed) != src:
+            packed = None
+    except (OSError, EOFError, gzip.BadGzipFile, zlib.error):
+        packed = None  # absent or damaged: compressed again
+    if packed is None:
+        packed = gzip.compress(src, 9, mtime=0)
+        from .atomic import write_bytes
+        from .errors import OutputError
+
+        try:
+            write_bytes(where, packed)
+        except (OSError, OutputError):
+            pass  # a cache folder that cannot be written costs only the time
+    _VIEWER_GZ[key] = packed
+    return packed
