@@ -74,6 +74,23 @@ def rot_z(deg: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def rotvec_matrix(w) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of rotation vectors ``w`` (..., 3), radians (the exponential
+    map, scipy's Rotation.from_rotvec)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(w).as_matrix()
+
+
+def small_pose(rot_rad, trans_mm) -> np.ndarray:
+    """(4, 4) [Exp(w) | t]: the rigid motion of rotation vector ``rot_rad`` (3,) rad and translation
+    ``trans_mm`` (3,) mm (a small pose error, a jitter)."""
+    T = np.eye(4)
+    T[:3, :3] = rotvec_matrix(rot_rad)
+    T[:3, 3] = trans_mm
+    return T
+
+
 def euler_xyz_to_matrix(rx: float, ry: float, rz: float) -> np.ndarray:
     """Fixed-axis X, Y, Z rotation in degrees: R = Rz @ Ry @ Rx (seed eq 4.37)."""
     return rot_z(rz) @ rot_y(ry) @ rot_x(rx)

@@ -42,6 +42,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..frames import check_pose, invert
+from ..geometry.mesh import signed_area
 from ..model.scene import Joint, Scene
 from ..tolerance import TOL
 from .raycast import mesh_arrays
@@ -359,9 +360,7 @@ def _point_line_distance(p, a, b) -> np.ndarray:
 def _canonical(p: np.ndarray, closed: bool) -> np.ndarray:
     if closed:
         ring = p[:-1]
-        x, y = ring[:, 0], ring[:, 1]
-        area2 = np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
-        if area2 < 0:
+        if signed_area(ring) < 0:
             ring = ring[::-1]
         i = int(np.lexsort((ring[:, 1], ring[:, 0]))[0])
         ring = np.roll(ring, -i, axis=0)

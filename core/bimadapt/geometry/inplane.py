@@ -83,7 +83,11 @@ IDENTITY = Pose2D()
 
 def rot2_batch(theta_deg) -> np.ndarray:
     """(..., 2, 2) rotations in the (x, z) plane, positive from +x towards +z; theta : (...) deg."""
-    a = np.radians(np.asarray(theta_deg, dtype=np.float64))
+    return rot2_batch_rad(np.radians(np.asarray(theta_deg, dtype=np.float64)))
+
+
+def rot2_batch_rad(a) -> np.ndarray:
+    """rot2_batch of angles ``a`` (...) in radians, for code that works in radians inside."""
     c, s = np.cos(a), np.sin(a)
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
 

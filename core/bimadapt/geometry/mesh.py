@@ -39,8 +39,7 @@ def triangulate_polygon(poly) -> np.ndarray:
     if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3:
         raise ValueError(f"poly: expected (k >= 3, 2) vertices, got shape {poly.shape}")
     k = len(poly)
-    x, y = poly[:, 0], poly[:, 1]
-    area2 = float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    area2 = 2.0 * signed_area(poly)
     idx = list(range(k)) if area2 > 0 else list(range(k))[::-1]
     eps = TOL.length_mm * max(1.0, float(np.ptp(poly)))
     if abs(area2) <= eps * eps:

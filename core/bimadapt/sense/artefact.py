@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import BimAdaptError
+from ..frames import rotvec_matrix
 from .profiler import ProfilerSpec
 
 
@@ -370,13 +371,7 @@ def artefact_pose(at) -> np.ndarray:
         return a
     T = np.eye(4)
     if a.shape == (4,):
-        T[:3, :3] = _turn_z(math.radians(a[3]))
+        T[:3, :3] = rotvec_matrix([0.0, 0.0, math.radians(a[3])])
         a = a[:3]
     T[:3, 3] = a.reshape(3)
     return T
-
-
-def _turn_z(a_rad):
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_rotvec([0.0, 0.0, a_rad]).as_matrix()

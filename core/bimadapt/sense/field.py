@@ -56,6 +56,8 @@ import numpy as np
 
 from ..errors import GeometryError
 from ..frames import make_pose, transform_points
+from ..geometry.inplane import rot2_batch_rad
+from ..geometry.mesh import signed_area
 from ..tolerance import TOL
 
 DEV_SEEDS = tuple(range(1000, 1012))
@@ -148,11 +150,6 @@ def _sines(terms, s):
     return out
 
 
-def _rot2(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-
-
 def rigid_about(params, centre) -> np.ndarray:
     """(4, 4) the rigid error (x, y, z mm, rotation vector deg) applied about ``centre`` (3,)."""
     from .simulate import _rotvec_to_matrix
@@ -161,11 +158,6 @@ def rigid_about(params, centre) -> np.ndarray:
     R = _rotvec_to_matrix(np.radians(p[3:])[None])[0]
     c = np.asarray(centre, dtype=np.float64)
     return make_pose(R, c - R @ c + p[:3])
-
-
-def _signed_area(poly):
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
 def _edge_corner(poly, point, wall_point, kind, size, arc_segments=6):
@@ -184,7 +176,7 @@ def _edge_corner(poly, point, wall_point, kind, size, arc_segments=6):
     e1, e2 = e1 / l1, e2 / l2
     phi = math.acos(float(np.clip(e1 @ e2, -1.0, 1.0)))
     turn = e1[0] * e2[1] - e1[1] * e2[0]  # a convex vertex of a CCW polygon turns clockwise from e1 to e2
-    convex = (turn < 0) == (_signed_area(poly) > 0)
+    convex = (turn < 0) == (signed_area(poly) > 0)
     if not convex or phi > math.radians(170.0):
         return poly, point
     w = np.asarray(wall_point, dtype=np.float64) - c
@@ -231,7 +223,7 @@ def _vertex_normals(poly):
     e = np.roll(poly, -1, axis=0) - poly
     n = np.column_stack([e[:, 1], -e[:, 0]])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    if _signed_area(poly) < 0:
+    if signed_area(poly) < 0:
         n = -n
     v = n + np.roll(n, 1, axis=0)
     return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
@@ -297,7 +289,7 @@ def field_joint(
     else:
         twist = np.radians(dev.twist_deg * (f - 0.5))
         pivot = dc[2]
-    R_roll, R_twist = _rot2(roll), _rot2(twist)
+    R_roll, R_twist = rot2_batch_rad(roll), rot2_batch_rad(twist)
 
     def deviate(q, is_b):  # q (k, 2) design section coordinates -> (n, k, 2) as built
         q = np.broadcast_to(q, (n,) + q.shape)

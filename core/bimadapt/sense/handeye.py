@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import EXIT_REFUSED, BimAdaptError
-from ..frames import check_pose, geodesic_deg, invert
+from ..frames import check_pose, geodesic_deg, invert, rotvec_matrix, small_pose
 from ..hardware.repeatability import DEFAULT as DEFAULT_REPEATABILITY
 from ..hardware.repeatability import of_sensor_robot
 from .artefact import Sphere, artefact_pose
@@ -177,18 +177,9 @@ def _skew_rows(q):
     return K
 
 
-def _exp(w):
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_rotvec(w).as_matrix()
-
-
 def _small(d):
     """(4, 4) [Exp(w) | t] of d = (t mm 3, w rad 3)."""
-    T = np.eye(4)
-    T[:3, :3] = _exp(d[3:6])
-    T[:3, 3] = d[:3]
-    return T
+    return small_pose(d[3:6], d[:3])
 
 
 class _Problem:
@@ -213,7 +204,7 @@ class _Problem:
 
     def hand_eye(self, x):
         T = np.eye(4)
-        T[:3, :3] = _exp(x[3:6]) @ self.R0
+        T[:3, :3] = rotvec_matrix(x[3:6]) @ self.R0
         T[:3, 3] = self.t0 + x[:3]
         return T
 

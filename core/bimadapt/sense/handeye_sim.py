@@ -33,26 +33,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frames import invert
+from ..frames import invert, small_pose
 from ..hardware.repeatability import of_sensor_robot
 from .artefact import Sphere, artefact_pose, artefact_profiles, sphere_profiles  # noqa: F401 (re-exported)
 from .handeye import CALIBRATION_KEY, flange_poses  # noqa: F401 (re-exported)
 from .handeye_plan import plan_poses
 from .profiler import ProfilerSpec
 from .scanfile import Scan, default_meta, sensor_meta
-
-
-def _rotvec(w):
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_rotvec(w).as_matrix()
-
-
-def _small(rot_rad, trans_mm):
-    T = np.eye(4)
-    T[:3, :3] = _rotvec(rot_rad)
-    T[:3, 3] = trans_mm
-    return T
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,19 +102,19 @@ def simulate_calibration(cell, sphere, at, n_poses: int = 30, seed: int = 0,
         mm, deg = rng.uniform(0.0, 2.0), rng.uniform(0.0, 1.0)
     else:
         mm, deg = float(hand_eye_error[0]), float(hand_eye_error[1])
-    E = _small(axis_r * math.radians(deg), axis_t * mm)
+    E = small_pose(axis_r * math.radians(deg), axis_t * mm)
     T_true = T_b @ E
     T_art = T_nominal.copy()
     if not isinstance(sphere, Sphere):
         e = rng.normal(size=6) * np.repeat([PLACEMENT_ERROR[0], math.radians(PLACEMENT_ERROR[1])], 3)
-        T_art = T_nominal @ _small(e[3:], e[:3])
+        T_art = T_nominal @ small_pose(e[3:], e[:3])
     if T_base_flange is None:
         T_base_flange = plan_poses(T_nominal, sphere, spec, T_b, n_poses).T_base_flange
     Tbf = np.asarray(T_base_flange, float)
     P = len(Tbf)
     jt = rng.normal(scale=pose_sigma_mm, size=(P, 3))
     jr = rng.normal(scale=math.radians(pose_sigma_deg), size=(P, 3))
-    Tbf_true = np.stack([Tbf[i] @ _small(jr[i], jt[i]) for i in range(P)])
+    Tbf_true = np.stack([Tbf[i] @ small_pose(jr[i], jt[i]) for i in range(P)])
     profiles = artefact_profiles(sphere, T_art, Tbf_true @ T_true, spec, rng, noise_scale)
     rec = {"kind": "hand-eye", "artefact": sphere.spec, "robot": cell.sensor.robot, "T_flange_sensor": T_b.tolist()}
     if not isinstance(sphere, Sphere):
