@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bimadapt.geometry.inplane import Pose2D, apply_poses, fit_rigid_2d, rot2, rot2_batch
+from bimadapt.geometry.inplane import Pose2D, apply_poses, fit_rigid_2d, rot2, rot2_batch, rot2_batch_rad
 
 
 def random_pose(rng):
@@ -30,6 +30,7 @@ def test_batched_rotations_and_images_match_the_single_pose():
     poses = [random_pose(rng) for _ in range(6)]
     th = np.array([p.theta for p in poses])
     np.testing.assert_allclose(rot2_batch(th), np.stack([rot2(t) for t in th]), atol=1e-15)
+    np.testing.assert_array_equal(rot2_batch_rad(np.radians(th)), rot2_batch(th))
     pts = rng.uniform(-80, 80, (6, 2))
     img, cov = apply_poses(np.stack([p.as_array() for p in poses]), pts)
     assert cov is None
