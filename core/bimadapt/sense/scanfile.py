@@ -41,7 +41,7 @@ import numpy as np
 
 from ..atomic import atomic_path, write_with
 from ..errors import ScanFileError
-from ..jsonio import read_json
+from ..jsonio import json_ready, read_json
 from ..tolerance import TOL
 
 FORMAT = "bimadapt-scan"
@@ -310,7 +310,7 @@ def write_scan(scan: Scan, path) -> Path:
         raise ValueError(f"scan: expected a Scan, got {type(scan).__name__}")
     path = _check_out_dir(Path(path))
     try:
-        meta = json.dumps(_jsonable(scan.meta), allow_nan=False)
+        meta = json.dumps(json_ready(scan.meta), allow_nan=False)
     except (TypeError, ValueError) as e:
         raise ValueError(f"scan.meta: not JSON-serialisable ({e})") from None
     arrays = {"poses": scan.poses, "points": scan.points, "offsets": scan.offsets, "meta": np.array(meta)}
@@ -465,21 +465,6 @@ def truth_path(scan_path) -> Path:
     return p.with_name(p.stem + ".truth.json") if p.suffix == ".npz" else p.with_name(p.name + ".truth.json")
 
 
-def _jsonable(obj):
-    """Arrays -> nested lists, numpy scalars -> Python, non-finite floats -> None."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def write_truth(truth: dict, scan_path) -> Path:
     """Write the ground truth dict of a simulated scan to NAME.truth.json, atomically.
 
@@ -489,7 +474,7 @@ def write_truth(truth: dict, scan_path) -> Path:
         raise ValueError(f"truth: expected a dict, got {type(truth).__name__}")
     path = _check_out_dir(truth_path(scan_path))
     try:
-        text = json.dumps(_jsonable(truth), indent=1, sort_keys=True, allow_nan=False)
+        text = json.dumps(json_ready(truth), indent=1, sort_keys=True, allow_nan=False)
     except (TypeError, ValueError) as e:
         raise ValueError(f"truth: not JSON-serialisable ({e})") from None
     write_with(path, lambda f: f.write(text.encode("utf-8")))
