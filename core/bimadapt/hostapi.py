@@ -648,13 +648,13 @@ def serve(stdin=None, cache: int = 4) -> int:
             return False
 
     if not send(_envelope(ok=True, op=HELLO_OP, pid=os.getpid(), bimadapt=__version__)):
-        return 0
+        return EXIT_OK
     limit, n, warmed = LIMITS.request_bytes, 0, False
     try:
         while True:
             line = stdin.readline(limit + 2)  # the request, its newline and one byte more
             if not line:
-                return 0
+                return EXIT_OK
             n += 1
             if len(line) >= limit + 2 and not line.endswith(b"\n"):  # parse_request refuses the rest
                 while line and not line.endswith(b"\n"):  # skip the rest of the line
@@ -668,12 +668,12 @@ def serve(stdin=None, cache: int = 4) -> int:
             else:
                 response = _serve_line(line.rstrip(b"\r\n"), n)
             if not send(response):
-                return 0
+                return EXIT_OK
             if not warmed:  # after the first answer, while the host is busy with it: no thread, no race
                 _warm()
                 warmed = True
     except KeyboardInterrupt:
-        return 0
+        return EXIT_OK
     finally:
         scene_cache.enable(0)
         out.close()
