@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import write_text
 from ..jsonio import read_json
 from .errors import CalibrationError, CameraFileError, ImageError
 
@@ -176,16 +177,9 @@ def load_camera(path) -> Camera:
     return camera_from_dict(d, str(path))
 
 
-def write_text_atomic(path, text: str) -> None:
-    """Write ``text`` to ``path`` through the shared atomic writer (bimadapt.atomic)."""
-    from ..atomic import write_text
-
-    write_text(path, text)
-
-
 def save_camera(camera: Camera, path) -> None:
     """Write ``camera`` as JSON to ``path`` (atomic)."""
-    write_text_atomic(path, json.dumps(camera.to_dict(), indent=2) + "\n")
+    write_text(path, json.dumps(camera.to_dict(), indent=2) + "\n")
 
 
 def read_gray(path) -> np.ndarray:

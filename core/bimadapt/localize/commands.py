@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import write_text
 from ..frames import matrix_to_euler_xyz
-from .camera import Camera, load_camera, read_gray, write_text_atomic
+from .camera import Camera, load_camera, read_gray
 from .errors import CameraFileError, ImageError, MarkerSpecError, RigFileError
 from .pose import PoseOptions, estimate_marker_pose, pose_row
 from .rig import Rig, load_rig
@@ -178,7 +179,7 @@ def write_csv(path, rows, columns) -> None:
     w.writeheader()
     for r in rows:
         w.writerow(r)
-    write_text_atomic(path, buf.getvalue())
+    write_text(path, buf.getvalue())
 
 
 def plot_track(results, path, zone_mm: float = 450.0) -> None:

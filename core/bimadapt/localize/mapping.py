@@ -234,9 +234,9 @@ def fit_rotary_input(poses) -> tuple[RotaryInput, np.ndarray]:
 
 
 def save_mapping(mapping: GeneralizedMapping, path, rotary: RotaryInput | None = None) -> None:
-    from .camera import write_text_atomic
+    from ..atomic import write_text
 
     d = mapping.to_dict()
     if rotary is not None:
         d["input_marker"] = rotary.to_dict()
-    write_text_atomic(path, json.dumps(d, indent=1) + "\n")
+    write_text(path, json.dumps(d, indent=1) + "\n")

@@ -32,9 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import write_text
 from ..frames import pose_from_xyzabc, pose_to_xyzabc
 from ..jsonio import read_json
-from .camera import Camera, camera_from_dict, load_camera, write_text_atomic
+from .camera import Camera, camera_from_dict, load_camera
 from .errors import BimAdaptError, RigFileError
 from .machine import BACKHOE_430E, MachineDims, machine_from_dict
 from .mapping import GeneralizedMapping, RotaryInput, Turn, mapping_from_dict
@@ -249,4 +250,4 @@ def rig_to_dict(rig: Rig, mapping_ref: str | dict | None = None) -> dict:
 
 
 def save_rig(rig: Rig, path, mapping_ref=None) -> None:
-    write_text_atomic(path, json.dumps(rig_to_dict(rig, mapping_ref), indent=1) + "\n")
+    write_text(path, json.dumps(rig_to_dict(rig, mapping_ref), indent=1) + "\n")

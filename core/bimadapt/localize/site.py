@@ -88,7 +88,8 @@ class SiteQuery:
         return "cut" if self.grade_deviation_mm > 0 else "fill"
 
 
-def _is_grade(e) -> bool:
+def is_grade(e) -> bool:
+    """Whether the IFC element ``e`` is a design grade (its ObjectType or Name says DesignGrade)."""
     label = " ".join(str(x) for x in (getattr(e, "ObjectType", None), getattr(e, "Name", None)) if x)
     return "designgrade" in label.replace(" ", "").replace("_", "").lower()
 
@@ -112,8 +113,8 @@ def load_site(path) -> SiteModel:
 
     f = open_ifc(path)
     mm = length_scale_to_mm(f)
-    grades_el = [e for c in GRADE_CLASSES for e in _by_type(f, c) if _is_grade(e)]
-    util_el = [e for c in UTILITY_CLASSES for e in _by_type(f, c) if getattr(e, "Representation", None)]
+    grades_el = [e for c in GRADE_CLASSES for e in by_type(f, c) if is_grade(e)]
+    util_el = [e for c in UTILITY_CLASSES for e in by_type(f, c) if getattr(e, "Representation", None)]
     grades_el = list({e.id(): e for e in grades_el}.values())
     if not grades_el:
         raise SiteModelError(f"{path}: no design grade (an IfcGeographicElement with ObjectType 'DesignGrade')")
@@ -139,7 +140,8 @@ def load_site(path) -> SiteModel:
     return SiteModel(str(path), tuple(meshes[e.id()] for e in grades_el), tuple(utilities))
 
 
-def _by_type(f, cls):
+def by_type(f, cls) -> list:
+    """The elements of IFC class ``cls`` in the file ``f``; none when the schema lacks the class."""
     try:
         return f.by_type(cls)
     except RuntimeError:  # class not in this schema

@@ -278,12 +278,12 @@ MAX_COORDINATE_MM = 1e9
 def _site_check(path, step, f=None) -> Check | None:
     """The site model check of a model without joints: a Check when it has a site's own content
     (a design grade or utilities, as bimadapt.localize reads them), else None (not a site model)."""
-    from ..localize.site import GRADE_CLASSES, UTILITY_CLASSES, _by_type, _is_grade, load_site
+    from ..localize.site import GRADE_CLASSES, UTILITY_CLASSES, by_type, is_grade, load_site
     from .ifc import open_ifc
 
     f = open_ifc(path) if f is None else f
-    grades = [e for c in GRADE_CLASSES for e in _by_type(f, c) if _is_grade(e)]
-    utilities = [e for c in UTILITY_CLASSES for e in _by_type(f, c)]
+    grades = [e for c in GRADE_CLASSES for e in by_type(f, c) if is_grade(e)]
+    utilities = [e for c in UTILITY_CLASSES for e in by_type(f, c)]
     if not grades and not utilities:
         return None
     step("site model (design grade, utilities)")
