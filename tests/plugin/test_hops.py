@@ -106,11 +106,12 @@ def test_get_on_a_component_lists_its_inputs_and_outputs(hops):
 
 
 def test_the_simulate_component_says_which_as_built_it_takes_by_default(hops):
-    from bimadapt.defaults import as_built_default_text
+    from bimadapt.defaults import DEFAULT_SENSOR, as_built_default_text
 
     _, desc = get(hops + "/bimadapt/simulate")
-    text = {p["Name"]: p["Description"] for p in desc["Inputs"]}["AsBuilt"]
-    assert as_built_default_text() in text and "as designed" not in text
+    texts = {p["Name"]: p["Description"] for p in desc["Inputs"]}
+    assert as_built_default_text() in texts["AsBuilt"] and "as designed" not in texts["AsBuilt"]
+    assert DEFAULT_SENSOR in texts["Sensor"]
 
 
 def test_an_unknown_component_is_not_found(hops):

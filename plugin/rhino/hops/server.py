@@ -273,7 +273,7 @@ def call(op, **args):
 
 def build_app():
     """The Hops app with bimadapt's components registered."""
-    from bimadapt.defaults import as_built_default_text
+    from bimadapt.defaults import DEFAULT_SENSOR, as_built_default_text
     from bimadapt_rhino.components import joint_lines
     from bimadapt_rhino.convert import convert, geometries, tool_frames, verdict_lines
 
@@ -312,7 +312,7 @@ def build_app():
                     description="Simulate a seeded laser-profiler scan of a joint into a scan .npz.",
                     category=CATEGORY, subcategory=SUBCATEGORY,
                     inputs=[model_in, joint_in, text("Out", "O", "Path of the scan .npz to write."),
-                            text("Sensor", "P", "Profiler preset (empty: the default)."),
+                            text("Sensor", "P", "Profiler preset (empty: %s)." % DEFAULT_SENSOR),
                             text("AsBuilt", "A", "As-built SPEC.json or generator (empty: %s)." % as_built_default_text()),
                             hs.HopsInteger("Seed", "R", "Random seed (negative: the core's default)."),
                             hs.HopsNumber("Step", "D", "Profile spacing, mm (0 or negative: the joint's metadata).")],
