@@ -33,6 +33,7 @@ import numpy as np
 from .errors import ScanFileError
 from .decompose.expected import ExpectedView, ExpectedViews  # noqa: F401 (re-exported)
 from .execute.outputs import ADAPT_OUTPUTS, check_output_folder, is_adapt_output, write_outputs  # noqa: F401
+from .geometry.inplane import posed_segments
 from .joint.perceive import PerceivedJoint, PerceptionChecks, designed_corners_in_scan_plane, perceived_joint
 from .match.methods import METHODS, UNSEEN_EDGE_PRIOR  # noqa: F401
 from .match.methods import Matcher as _Matcher
@@ -255,17 +256,11 @@ def _evidence(model, ids, result, matcher, corners, pts, checks, sigma_mm, spaci
     poses = dict(zip(ids, (f.pose for f in fits)))
     if sf is not None and getattr(sf, "ok", False):
         poses.update({o: sf.pose for o in segs if o not in poses})
-    posed = np.vstack([_posed_segments(segs[o], p) for o, p in poses.items() if o in segs] or [np.zeros((0, 4))])
+    posed = np.vstack([posed_segments(segs[o], p) for o, p in poses.items() if o in segs] or [np.zeros((0, 4))])
     c = np.vstack([fits[0].pose.apply(corners[0:1]), fits[1].pose.apply(corners[2:3])])
     return joint_evidence(pts, None, c, off_mm=max(checks.unexplained_mm, checks.unexplained_sigmas * sigma_mm),
                           near_mm=checks.unexplained_near_mm, break_off_mm=3.0 * sigma_mm,
                           seen_mm=max(EDGE_BREAK_MM, 2.0 * spacing_mm), segments=posed)
-
-
-def _posed_segments(segs, pose) -> np.ndarray:
-    """(m, 4) segments moved by an in-plane pose."""
-    R, t = pose.R, pose.t
-    return np.hstack([segs[:, :2] @ R.T + t, segs[:, 2:] @ R.T + t])
 
 
 def plan(perceived: PerceivedJoint, joint: Joint, cell=None, calibrations=None, options=None):

@@ -59,3 +59,14 @@ def test_the_rigid_fit_recovers_a_pose(seed):
     got = fit_rigid_2d(src, truth.apply(src))
     np.testing.assert_allclose(got[:2], [truth.x, truth.z], atol=1e-9)
     assert (got[2] - truth.theta + 180) % 360 - 180 == pytest.approx(0, abs=1e-9)
+
+
+def test_posed_segments_move_both_ends_by_the_pose(rng):
+    from bimadapt.geometry.inplane import posed_segments
+
+    segs = rng.normal(size=(7, 4)) * 50
+    pose = Pose2D(3.0, -2.0, 25.0)
+    out = posed_segments(segs, pose)
+    np.testing.assert_array_equal(out[:, :2], pose.apply(segs[:, :2]))
+    np.testing.assert_array_equal(out[:, 2:], pose.apply(segs[:, 2:]))
+    assert out.flags.c_contiguous and posed_segments(np.zeros((0, 4)), pose).shape == (0, 4)

@@ -92,6 +92,15 @@ def rot2_batch_rad(a) -> np.ndarray:
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
 
 
+def posed_segments(segs, pose: Pose2D) -> np.ndarray:
+    """(k, 4) segments (ax, az, bx, bz) mm moved by the in-plane pose ``pose``: both ends p' = R p + t
+    (contiguous; (0, 4) for none)."""
+    segs = np.asarray(segs, dtype=np.float64)
+    if len(segs) == 0:
+        return np.zeros((0, 4))
+    return np.ascontiguousarray(np.hstack([pose.apply(segs[:, :2]), pose.apply(segs[:, 2:])]))
+
+
 def point_covariance(pose: Pose2D, covariance, p) -> np.ndarray:
     """(2, 2) covariance (mm^2) of R p + t, the image of model point ``p`` (2,) mm under ``pose``
     whose (3, 3) covariance is over (x mm, z mm, theta deg): first-order propagation."""

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry.inplane import posed_segments
 from .bnb import bnb_match
 from ._jit import njit
 from .lookup import SCORE_MAX, PrecomputedTable, SceneTables, build_precomputed, build_scene_tables
@@ -322,14 +323,6 @@ def fit_scene(scene: SceneModel, points, initial: Pose2D = IDENTITY, window: Sea
                      inliers=fine.inliers, rms_mm=fine.rms_mm)
 
 
-def _posed_segments(segs: np.ndarray, pose: Pose2D) -> np.ndarray:
-    """(k, 4) segments mapped by ``pose`` (contiguous)."""
-    if len(segs) == 0:
-        return np.zeros((0, 4))
-    a, b = pose.apply(segs[:, :2]), pose.apply(segs[:, 2:])
-    return np.ascontiguousarray(np.hstack([a, b]))
-
-
 def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_step: float | None = None,
                   others_sorted: bool = False, _arrays=None) -> FitResult:
     """Re-register one workpiece on its own points (n, 2) mm around the scene pose ``around``, in a
@@ -345,7 +338,7 @@ def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_s
     pr = scene.prepared
     # the other objects where the scene fit put them: a nearer hit of theirs beyond an edge occludes
     # it only if their geometry crosses the first empty ray in front of the edge
-    blockers = _posed_segments(pr[("blockers", wid)], around)
+    blockers = posed_segments(pr[("blockers", wid)], around)
 
     def refine_from(start: Pose2D, prior=None, focused: bool = True, wide: bool = False) -> FitResult:
         focus = pr.get(("focus", wid)) if focused else None
