@@ -681,7 +681,7 @@ def build_parser() -> argparse.ArgumentParser:
     si.add_argument("--joint", default=None, help="joint id (default: the model's only joint)")
     si.add_argument("--as-built", required=True, metavar="NAME|SPEC.json",
                     help="straight, left-right, up-down, roll, narrow-wide, virtual-joint, random-joint, door-frame, "
-                         "or a SPEC.json")
+                         "arbitrary-object, field, or a SPEC.json")
     si.add_argument("--sensor", default=D.DEFAULT_SENSOR, metavar="NAME|SPEC.json",
                     help="gocator2350 | hokuyo-urg04lx | a SPEC.json of ProfilerSpec fields (docs/scan-format.md)")
     si.add_argument("--condition", default=D.CLI_SIMULATE_CONDITION, choices=D.CONDITIONS, help="ideal | realistic")

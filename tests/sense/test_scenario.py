@@ -125,3 +125,11 @@ def test_the_default_as_built_is_the_first_choice_that_fits_the_joint():
         joint = load_model(ROOT / "ifc_samples" / name).only_joint()
         assert not fits_joint(AB.generate("left-right"), joint)
         assert default_as_built(joint) == AS_BUILT_CHOICES[-1] == "field", name
+
+
+def test_the_simulate_commands_help_names_every_as_built_family(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "1000")  # argparse breaks lines at hyphens
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert all(name in text for name in AB.GENERATORS), [n for n in AB.GENERATORS if n not in text]
