@@ -173,8 +173,11 @@ def _simulate(case: Case):
     return scene, joint, spec, run
 
 
-def run_case(case: Case, method: str = "default", simulated=None, plots=None) -> dict:
-    from .pipeline import PerceptionOptions, perceive
+def run_case(case: Case, method: str = "default", simulated=None, plots=None, cell=None) -> dict:
+    """The record of one case. cell : a bimadapt.model.cell.Cell whose stated pose sigmas (its
+    robot's repeatability, its hand-eye calibration's uncertainty: pipeline.options_from_cell) the
+    perception takes instead of the simulation's own error model (the default)."""
+    from .pipeline import PerceptionOptions, options_from_cell, perceive
 
     scene, joint, spec, run = simulated or _simulate(case)
     design = _design_scene(case, scene, run.asbuilt)
@@ -190,6 +193,8 @@ def run_case(case: Case, method: str = "default", simulated=None, plots=None) ->
     cond = run.sim.conditions
     opts = PerceptionOptions(sensor_pose_sigma_mm=float(np.hypot(cond.pose_sigma_mm, cond.hand_eye_mm / np.sqrt(3.0))),
                              sensor_pose_sigma_deg=float(np.hypot(cond.pose_sigma_deg, cond.hand_eye_deg / np.sqrt(3.0))))
+    if cell is not None:
+        opts = options_from_cell(PerceptionOptions(), cell)
     t0 = time.perf_counter()
     pj = perceive(design, joint, run.sim.scan, spec=spec, options=opts, method=method, profiles=subset)
     wall = time.perf_counter() - t0
@@ -248,6 +253,8 @@ def run_case(case: Case, method: str = "default", simulated=None, plots=None) ->
         "profiles_untrusted": int(np.sum(fitted & ((pj.flags & UNTRUSTED) > 0))),
         "untrusted_beyond_bounds": int(np.sum(fitted & ((pj.flags & UNTRUSTED) > 0) & ~trusted_p_ok)),
         "seconds_total": wall,
+        "sensor_pose_sigma_mm": opts.sensor_pose_sigma_mm, "sensor_pose_sigma_deg": opts.sensor_pose_sigma_deg,
+        "sigma_lateral_median_mm": float(np.median(sig[cov_ok])) if cov_ok.any() else float("nan"),
         "position_mean_mm": pos[0], "position_std_mm": pos[1], "position_max_mm": pos[2],
         "lateral_mean_mm": _stats(e["lateral"][fitted])[0], "lateral_max_mm": _stats(e["lateral"][fitted])[2],
         "depth_mean_mm": _stats(e["depth"][fitted])[0], "depth_max_mm": _stats(e["depth"][fitted])[2],

@@ -343,25 +343,43 @@ def _plan_options_from_cell(options, cell):
     return replace(options if options is not None else FillPlanOptions(), limits=SpeedLimits.from_cell(cell))
 
 
+def cell_pose_sigmas(cell) -> tuple[float, float]:
+    """(mm, deg) the per-axis 1-sigma a cell states for each recorded sensor pose, in quadrature:
+    its sensor robot's ISO 9283 repeatability as a per-axis sigma (hardware.repeatability.
+    of_sensor_robot: the cell file's figures, else its DEFAULT +-0.03 mm / +-0.01 deg = 0.0083 mm /
+    0.0033 deg) and its calibrated hand-eye uncertainty (cell.sensor.calibration, per-axis RMS
+    1-sigma; nothing without a record: an uncalibrated mount's error is unknown)."""
+    import math
+
+    from .hardware.repeatability import of_sensor_robot
+
+    rp = of_sensor_robot(cell)
+    mm, deg = rp.sigma_mm, rp.sigma_deg
+    cal = getattr(cell.sensor, "calibration", None)
+    if cal is not None:
+        mm, deg = math.hypot(mm, cal.position_sigma_mm), math.hypot(deg, cal.orientation_sigma_deg)
+    return mm, deg
+
+
 def options_from_cell(options, cell):
     """The cell merged into ``options``.
 
-    A PerceptionOptions: with the cell's hand-eye calibration uncertainty (cell.sensor.calibration,
-    per-axis RMS 1-sigma) added in quadrature to sensor_pose_sigma_mm / _deg; unchanged without a
-    record. An AdaptOptions: its perception so merged, and its plan options with the cell's speed
-    limits (robot and dispenser, plan.speed.SpeedLimits.from_cell).
+    A PerceptionOptions: with the cell's pose sigmas (cell_pose_sigmas: the sensor robot's
+    repeatability and the hand-eye calibration's uncertainty) added in quadrature to
+    sensor_pose_sigma_mm / _deg. An AdaptOptions: its perception so merged, and its plan options
+    with the cell's speed limits (robot and dispenser, plan.speed.SpeedLimits.from_cell). None:
+    ``options`` unchanged.
     """
     import math
 
     if isinstance(options, AdaptOptions):
         return replace(options, perception=options_from_cell(options.perception, cell),
                        plan=options.plan if cell is None else _plan_options_from_cell(options.plan, cell))
-    cal = getattr(cell.sensor, "calibration", None) if cell is not None else None
-    if cal is None:
+    if cell is None:
         return options
-    return replace(
-        options, sensor_pose_sigma_mm=math.hypot(options.sensor_pose_sigma_mm, cal.position_sigma_mm),
-        sensor_pose_sigma_deg=math.hypot(options.sensor_pose_sigma_deg, cal.orientation_sigma_deg))
+    mm, deg = cell_pose_sigmas(cell)
+    return replace(options, sensor_pose_sigma_mm=math.hypot(options.sensor_pose_sigma_mm, mm),
+                   sensor_pose_sigma_deg=math.hypot(options.sensor_pose_sigma_deg, deg))
 
 
 def adapt(model_path, joint_id, scan_path, out_dir, cell_path=None, options=None, progress=None,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 
@@ -59,16 +60,25 @@ def test_a_bad_record_names_its_key(tmp_path, edit, key):
         load_cell(_with("\n".join(lines), tmp_path))
 
 
-def test_perception_takes_the_sensor_pose_sigma_from_the_calibration_record():
+def test_perception_takes_the_sensor_pose_sigma_from_the_repeatability_and_the_calibration_record():
+    from bimadapt.hardware.repeatability import Repeatability
+
     cell = default_cell()
-    assert options_from_cell(PerceptionOptions(), cell) == PerceptionOptions()
+    rp = Repeatability(0.03, 0.01)  # the shipped cell's datasheet figures, per ISO 9283
+    o0 = options_from_cell(PerceptionOptions(), cell)  # no record: the robot's repeatability alone
+    assert (o0.sensor_pose_sigma_mm, o0.sensor_pose_sigma_deg) == pytest.approx((rp.sigma_mm, rp.sigma_deg))
     cal = SensorCalibration("m", "sphere:d=50", "2026-12-21", 30, 0.07, 13.0, (0.03, 0.04, 0.0), (0.01, 0.0, 0.0))
     cell = dataclasses.replace(cell, sensor=dataclasses.replace(cell.sensor, calibration=cal))
     o = options_from_cell(PerceptionOptions(), cell)
-    assert o.sensor_pose_sigma_mm == pytest.approx(cal.position_sigma_mm)
-    assert o.sensor_pose_sigma_deg == pytest.approx(cal.orientation_sigma_deg)
+    assert o.sensor_pose_sigma_mm == pytest.approx(math.hypot(rp.sigma_mm, cal.position_sigma_mm))
+    assert o.sensor_pose_sigma_deg == pytest.approx(math.hypot(rp.sigma_deg, cal.orientation_sigma_deg))
     o2 = options_from_cell(PerceptionOptions(sensor_pose_sigma_mm=0.03), cell)
-    assert o2.sensor_pose_sigma_mm == pytest.approx((0.03**2 + cal.position_sigma_mm**2) ** 0.5)
+    assert o2.sensor_pose_sigma_mm == pytest.approx(math.sqrt(0.03**2 + rp.sigma_mm**2 + cal.position_sigma_mm**2))
+    # a robot stated twice as repeatable halves its share
+    robots = tuple(dataclasses.replace(r, repeatability=Repeatability(0.015, 0.005)) if r.name == cell.sensor.robot
+                   else r for r in cell.robots)
+    o3 = options_from_cell(PerceptionOptions(), dataclasses.replace(cell, robots=robots))
+    assert o3.sensor_pose_sigma_mm == pytest.approx(math.hypot(rp.sigma_mm / 2, cal.position_sigma_mm))
 
 
 def test_a_tool_calibration_record_is_read_written_back_and_checked(tmp_path):
@@ -101,3 +111,23 @@ def test_adapts_options_take_the_cells_calibration_and_speed_limits():
     assert merged.plan.limits == SpeedLimits.from_cell(cell) != FillPlanOptions().limits
     assert merged.plan.min_gap_width_mm == 1.5 and merged.force  # what was asked is kept
     assert options_from_cell(AdaptOptions(), None) == AdaptOptions()
+
+
+def test_a_cell_with_a_larger_calibrated_uncertainty_gives_larger_per_profile_sigmas_in_the_bench():
+    from bimadapt.bench import Case, run_case
+    from bimadapt.demo import ROOT
+
+    case = Case("specimen/left-right", "ideal", str(ROOT / "ifc_samples" / "specimen_butt_joint.ifc"), "left-right",
+                "gocator2350", seed=5, plan={"step_mm": 20.0})
+
+    def cell_with(mm, deg):
+        cal = SensorCalibration("m", "sphere:d=50", "2026-12-21", 30, 0.01, 13.0, (mm,) * 3, (deg,) * 3)
+        c = default_cell()
+        return dataclasses.replace(c, sensor=dataclasses.replace(c.sensor, calibration=cal))
+
+    small, large = run_case(case, cell=cell_with(0.002, 0.001)), run_case(case, cell=cell_with(0.1, 0.05))
+    assert small["sensor_pose_sigma_mm"] == pytest.approx(options_from_cell(PerceptionOptions(), cell_with(0.002, 0.001))
+                                                          .sensor_pose_sigma_mm)
+    assert large["sensor_pose_sigma_mm"] > 5 * small["sensor_pose_sigma_mm"]
+    assert large["sensor_pose_sigma_deg"] > 5 * small["sensor_pose_sigma_deg"]
+    assert large["sigma_lateral_median_mm"] > small["sigma_lateral_median_mm"] + 0.05
