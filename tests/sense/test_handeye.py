@@ -185,3 +185,18 @@ def test_points_at_an_artefact_s_edges_are_left_out_of_the_final_fit(cell):
     F0, _ = pose_information(pl.T_base_flange, prof, cell.sensor.T_flange_sensor, art, Ta,
                              HandEyeOptions(edge_margin_mm=0.0))
     assert np.trace(F1.sum(axis=0)) < np.trace(F0.sum(axis=0))
+
+
+def test_per_point_sensor_noise_enters_the_information_as_the_dense_inverse_does():
+    from bimadapt.sense.handeye import _pose_blocks, _pose_fisher
+
+    rng = np.random.default_rng(3)
+    n, k = 40, 9
+    J, g_t, g_w = rng.normal(size=(n, k)), rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) * 50.0
+    pose_of = np.repeat([0, 1], n // 2)
+    s = rng.uniform(0.005, 0.02, n)  # the range noise seen along each point's normal
+    dense = [J[sel].T @ np.linalg.solve(S, J[sel]) for sel, S in _pose_blocks(J, g_t, g_w, pose_of, s, 0.008, 6e-5)]
+    fast = _pose_fisher(J, g_t, g_w, pose_of, s, 0.008, 6e-5)
+    for a, b in zip(dense, fast):
+        np.testing.assert_allclose(b, a, rtol=1e-8)
+

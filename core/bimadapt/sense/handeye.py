@@ -105,6 +105,11 @@ class HandEyeOptions:
         rims; artefact.edge_distance) are left out of the final GLS fit, its covariance and the plan's
         bound: there a pose error moves a point across the edge, its distance is not linear in the
         error and the stated sigma would be optimistic (default 1.0 mm).
+    sensor_noise : how the range noise enters a point's distance to the surface: "beam" (default)
+        along the laser's ray, so sigma |cos(incidence)| along the normal (a profiler measures range;
+        BEAM_COS_FLOOR near grazing), in the GLS weights, the covariance and the plan's bound;
+        "normal": sigma along the normal whatever the incidence (the first measurements). The
+        residual check and the outlier gate keep the full sigma (conservative).
     """
 
     sensor_sigma_mm: float = 0.02
@@ -118,6 +123,11 @@ class HandEyeOptions:
     diameter_tolerance_mm: float = 0.05
     weighting: str = "gls"
     edge_margin_mm: float = 1.0
+    sensor_noise: str = "beam"
+
+    def __post_init__(self):
+        if self.sensor_noise not in ("beam", "normal"):
+            raise ValueError(f"sensor_noise: expected 'beam' or 'normal', got {self.sensor_noise!r}")
 
     @classmethod
     def for_cell(cls, cell, **changes) -> "HandEyeOptions":
@@ -252,31 +262,37 @@ class _Problem:
         return _Problem(self.Tbf, self.ps, self.pose, self.hand_eye(x), self.art, self.artefact_pose(x))
 
 
+def _point_variance(sensor_sigma, n):
+    """(n,) the sensor noise's variance on each residual: sensor_sigma a scalar or (n,) per point."""
+    return np.broadcast_to(np.maximum(np.asarray(sensor_sigma, float), 1e-6) ** 2, (n,))
+
+
 def _pose_blocks(J, g_t, g_w, pose_of, sensor_sigma, pose_sigma_mm, pose_sigma_rad):
     """Per pose: (mask, S_i) the covariance of its residuals: sensor noise on every point plus the
-    robot's repeatability moving the whole profile (S_i = s^2 I + G_i D G_i^T, G_i = [g_t g_w])."""
+    robot's repeatability moving the whole profile (S_i = diag(s^2) + G_i D G_i^T, G_i = [g_t g_w];
+    sensor_sigma a scalar or (n,) per point)."""
     D = np.diag([pose_sigma_mm**2] * 3 + [pose_sigma_rad**2] * 3)
-    s2 = max(sensor_sigma, 1e-6) ** 2
+    s2 = _point_variance(sensor_sigma, len(J))
     out = []
     for i in np.unique(pose_of):
         sel = pose_of == i
         G = np.hstack([g_t[sel], g_w[sel]])
-        out.append((sel, s2 * np.eye(int(sel.sum())) + G @ D @ G.T))
+        out.append((sel, np.diag(s2[sel]) + G @ D @ G.T))
     return out
 
 
 def _pose_fisher(J, g_t, g_w, pose_of, sensor_sigma, pose_sigma_mm, pose_sigma_rad):
     """Per pose (in np.unique(pose_of) order): its information J_i^T S_i^-1 J_i (k, k), S_i of
-    _pose_blocks, by the push-through identity S_i^-1 = s^-2 (I - G (s^2 I + D G^T G)^-1 D G^T)
-    (6 x 6 solves, so a profile of any length costs little; D may be singular)."""
+    _pose_blocks, by the push-through identity S_i^-1 = W - W G (I + D G^T W G)^-1 D G^T W
+    (W = diag(s^-2); 6 x 6 solves, so a profile of any length costs little; D may be singular)."""
     D = np.diag([pose_sigma_mm**2] * 3 + [pose_sigma_rad**2] * 3)
-    s2 = max(sensor_sigma, 1e-6) ** 2
+    w = 1.0 / _point_variance(sensor_sigma, len(J))
     out = []
     for i in np.unique(pose_of):
         sel = pose_of == i
-        G, Ji = np.hstack([g_t[sel], g_w[sel]]), J[sel]
-        GJ = G.T @ Ji
-        out.append((Ji.T @ Ji - GJ.T @ np.linalg.solve(s2 * np.eye(6) + D @ (G.T @ G), D @ GJ)) / s2)
+        G, Ji, wi = np.hstack([g_t[sel], g_w[sel]]), J[sel], w[sel][:, None]
+        GJ = G.T @ (wi * Ji)
+        out.append(Ji.T @ (wi * Ji) - GJ.T @ np.linalg.solve(np.eye(6) + D @ (G.T @ (wi * G)), D @ GJ))
     return out
 
 
@@ -292,13 +308,30 @@ def _sandwich(J, g_t, g_w, pose_of, sensor_sigma, pose_sigma_mm, pose_sigma_rad)
     repeatability of each pose (g_t, g_w (n, 3): d residual / d pose translation, rotation)."""
     H = J.T @ J
     Hi = np.linalg.inv(H)
-    M = (sensor_sigma**2) * H
+    M = J.T @ (_point_variance(sensor_sigma, len(J))[:, None] * J)
     D = np.diag([pose_sigma_mm**2] * 3 + [pose_sigma_rad**2] * 3)
     for i in np.unique(pose_of):
         sel = pose_of == i
         A = J[sel].T @ np.hstack([g_t[sel], g_w[sel]])
         M += A @ D @ A.T
     return Hi @ M @ Hi
+
+
+BEAM_COS_FLOOR = 0.25
+"""Least |cos| of the angle between the beam and the surface normal that sensor_noise="beam" scales
+the range noise by (about 75 deg of incidence: nearer grazing a real profiler's spot smears)."""
+
+
+def _sensor_sigmas(prob, x, nf, o) -> np.ndarray:
+    """(n,) the sensor noise's 1-sigma on each residual (a distance along the surface normal), mm:
+    sensor_noise "beam": the range noise along the laser's ray through the point (from the sensor's
+    origin, in its x-z plane) seen along the normal, sigma |cos(incidence)| (at least BEAM_COS_FLOOR
+    of it); "normal": sigma on every residual."""
+    if o.sensor_noise == "normal":
+        return np.full(len(nf), o.sensor_sigma_mm)
+    ns = nf @ prob.hand_eye(x)[:3, :3]  # the normals in the sensor frame
+    c = np.abs(np.einsum("ij,ij->i", ns, prob.ps)) / np.maximum(np.linalg.norm(prob.ps, axis=1), 1e-9)
+    return o.sensor_sigma_mm * np.maximum(c, BEAM_COS_FLOOR)
 
 
 def _condition(J) -> float:
@@ -410,7 +443,7 @@ def calibrate_hand_eye(T_base_flange, profiles, T_flange_sensor_init, artefact,
         g_t = nf  # d r / d pose translation (flange frame)
         g_w = np.cross(pf, nf)
         var_pose = (o.pose_sigma_mm**2) * np.einsum("ij,ij->i", g_t, g_t) + sig_w**2 * np.einsum("ij,ij->i", g_w, g_w)
-        return J, g_t, g_w, var_pose
+        return J, g_t, g_w, var_pose, _sensor_sigmas(prob, x, nf, o)
 
     _check_condition(prob.jacobian(x)[0], spread, o.max_condition)
     jac = (lambda p: (lambda x: p.jacobian(x)[0]))
@@ -424,13 +457,13 @@ def calibrate_hand_eye(T_base_flange, profiles, T_flange_sensor_init, artefact,
         # repeatability moves a profile as a whole), which attains the Cramer-Rao bound; the points
         # the robust fit left off (beyond 4 sigma of their expected spread) stay off
         prob = prob.rebased(fit.x)
-        _, _, _, var_pose = expected(prob, x)
+        _, _, _, var_pose, _ = expected(prob, x)
         inl = np.abs(prob.residuals(x)) <= 4.0 * np.sqrt(o.sensor_sigma_mm**2 + var_pose)
         inl &= artefact.edge_distance(prob.local(x)[1]) >= o.edge_margin_mm
         sub = _Problem(Tbf, ps[inl], pose_of[inl], prob.hand_eye(x), artefact, prob.artefact_pose(x))
-        J, g_t, g_w, _ = expected(sub, x)
+        J, g_t, g_w, _, ss = expected(sub, x)
         Ws = [(sel, np.linalg.inv(np.linalg.cholesky(S)))
-              for sel, S in _pose_blocks(J, g_t, g_w, pose_of[inl], o.sensor_sigma_mm, o.pose_sigma_mm, sig_w)]
+              for sel, S in _pose_blocks(J, g_t, g_w, pose_of[inl], ss, o.pose_sigma_mm, sig_w)]
 
         def white(v):
             return np.concatenate([W @ v[sel] for sel, W in Ws], axis=0)
@@ -444,7 +477,7 @@ def calibrate_hand_eye(T_base_flange, profiles, T_flange_sensor_init, artefact,
     T_fs = prob.hand_eye(x)
     T_ba = prob.artefact_pose(x)
     r = prob.residuals(x)
-    J, g_t, g_w, var_pose = expected(prob, x)
+    J, g_t, g_w, var_pose, ss = expected(prob, x)
     _check_condition(J, spread, o.max_condition)
     if fit.status <= 0:
         raise CalibrationRefused(Refusal.NOT_CONVERGED, f"the fit did not converge: {fit.message}")
@@ -453,9 +486,9 @@ def calibrate_hand_eye(T_base_flange, profiles, T_flange_sensor_init, artefact,
 
     # covariance: the bound for GLS, the sandwich for plain least squares
     if o.weighting == "gls":
-        cov = information_bound(J[inl], g_t[inl], g_w[inl], pose_of[inl], o.sensor_sigma_mm, o.pose_sigma_mm, sig_w)
+        cov = information_bound(J[inl], g_t[inl], g_w[inl], pose_of[inl], ss[inl], o.pose_sigma_mm, sig_w)
     else:
-        cov = _sandwich(J, g_t, g_w, pose_of, o.sensor_sigma_mm, o.pose_sigma_mm, sig_w)
+        cov = _sandwich(J, g_t, g_w, pose_of, ss, o.pose_sigma_mm, sig_w)
     scale = _param_scale(prob)
     cov = cov * np.outer(scale, scale)
     with np.errstate(invalid="ignore"):
@@ -549,7 +582,7 @@ def pose_information(T_base_flange, profiles, T_flange_sensor, artefact, T_base_
         prob = _Problem(Tbf[keep], ps[far], pose_of[far], prob.hand_eye(x0), artefact, prob.artefact_pose(x0))
         pose_of = pose_of[far]
     J, nf, pf = prob.jacobian(x0)
-    blocks = _pose_fisher(J, nf, np.cross(pf, nf), pose_of, o.sensor_sigma_mm, o.pose_sigma_mm,
+    blocks = _pose_fisher(J, nf, np.cross(pf, nf), pose_of, _sensor_sigmas(prob, x0, nf, o), o.pose_sigma_mm,
                           math.radians(o.pose_sigma_deg))
     keep = keep[np.unique(pose_of)]
     si = 1.0 / _param_scale(prob)
