@@ -67,6 +67,8 @@ from bimadapt.sense.handeye_plan import optimal_plan, plan_poses
 from bimadapt.sense.handeye_sim import DEFAULT_AT, artefact_pose, artefact_profiles, flange_poses, simulate_calibration
 
 HELD_OUT = 1000
+DEV = 0
+"""Development seeds (``--dev``: DEV.. DEV + seeds - 1): tune on these, report HELD_OUT."""
 CONDITIONS = {"realistic": (0.03, 0.01, 1.0), "robot noise only": (0.03, 0.01, 0.0),
               "translation jitter only": (0.03, 0.0, 1.0), "ideal robot": (0.0, 0.0, 1.0)}
 """name: (repeatability mm, deg, sensor noise scale)."""
@@ -81,17 +83,18 @@ def sigmas(mm, deg, reading):
     return rp.sigma_mm, rp.sigma_deg
 
 
-def plan_flange_poses(artefact, n_poses, plan="spread", options=None, candidates=600):
+def plan_flange_poses(artefact, n_poses, plan="spread", options=None, candidates=600, criterion="target"):
     """(P, 4, 4) the commanded flange poses of a plan at the default place, for the default cell."""
     cell = default_cell()
     Ta = artefact_pose(DEFAULT_AT)
     if plan == "optimal":
-        return optimal_plan(Ta, artefact, cell, n_poses, candidates=candidates, options=options).plan.T_base_flange
+        return optimal_plan(Ta, artefact, cell, n_poses, candidates=candidates, options=options,
+                            criterion=criterion).plan.T_base_flange
     return plan_poses(Ta, artefact, cell.sensor.spec, cell.sensor.T_flange_sensor, n_poses).T_base_flange
 
 
 def calibration_errors(seeds, pose_sigma_mm, pose_sigma_deg, n_poses=30, noise_scale=1.0, artefact=Sphere(50.0),
-                       weighting="gls", T_base_flange=None, max_points=80):
+                       weighting="gls", T_base_flange=None, max_points=80, sensor_noise="beam"):
     cell = default_cell()
     sphere = artefact
     rows = []
@@ -104,7 +107,8 @@ def calibration_errors(seeds, pose_sigma_mm, pose_sigma_deg, n_poses=30, noise_s
         c0 = time.process_time()
         try:
             opts = HandEyeOptions(sensor_sigma_mm=max(0.02 * noise_scale, 1e-3), pose_sigma_mm=pose_sigma_mm,
-                                  pose_sigma_deg=pose_sigma_deg, weighting=weighting, max_points=max_points)
+                                  pose_sigma_deg=pose_sigma_deg, weighting=weighting, max_points=max_points,
+                                  sensor_noise=sensor_noise)
             res = calibrate_hand_eye(Tbf, [sim.scan.profile(i) for i in range(sim.scan.n_profiles)], T_b, sphere,
                                      opts, T_base_artefact=None if rough is None else np.array(rough))
         except CalibrationRefused as e:
@@ -201,7 +205,8 @@ def perfect_view_bound(n, sigma_mm, sigma_deg, t0, rng):
     return float(np.percentile(np.linalg.norm(v, axis=1), 95)), float(np.percentile(np.linalg.norm(w, axis=1), 95))
 
 
-def bounds(artefact, reading="iso", plan="spread", poses=(30, 60, 100), max_points=80, rng=None):
+def bounds(artefact, reading="iso", plan="spread", poses=(30, 60, 100), max_points=80, rng=None, criterion="target",
+           candidates=600, sensor_noise="beam"):
     """The plan's Cramer-Rao bound (realistic noise, and robot noise alone) and the plan-free bound."""
     rng = np.random.default_rng(0) if rng is None else rng
     cell = default_cell()
@@ -209,12 +214,12 @@ def bounds(artefact, reading="iso", plan="spread", poses=(30, 60, 100), max_poin
     Ta = artefact_pose(DEFAULT_AT)
     mm, deg = sigmas(0.03, 0.01, reading)
     base = HandEyeOptions(sensor_sigma_mm=cell.sensor.spec.sigma_range_mm, pose_sigma_mm=mm, pose_sigma_deg=deg,
-                          max_points=max_points)
+                          max_points=max_points, sensor_noise=sensor_noise)
     out = []
     for n in poses:
         for label, opts in (("realistic", base), ("robot noise only", dataclasses.replace(base, sensor_sigma_mm=1e-6))):
             if plan == "optimal":
-                op = optimal_plan(Ta, artefact, cell, n, options=opts)
+                op = optimal_plan(Ta, artefact, cell, n, candidates=candidates, options=opts, criterion=criterion)
                 Tbf, Tbs, cond_extra = op.plan.T_base_flange, op.plan.T_base_sensor, f" ({op.seen} usable candidates)"
             else:
                 pl = plan_poses(Ta, artefact, cell.sensor.spec, T_b, n)
@@ -238,6 +243,7 @@ def bounds(artefact, reading="iso", plan="spread", poses=(30, 60, 100), max_poin
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--dev", action="store_true", help="the development seeds (0..) instead of the held-out 1000..")
     ap.add_argument("--json", default=None)
     ap.add_argument("--specimens", action="store_true", help="also the five specimen-realistic plans")
     ap.add_argument("--realistic-only", action="store_true", help="skip the context conditions")
@@ -250,30 +256,42 @@ def main(argv=None):
     ap.add_argument("--plan", default="spread", choices=("spread", "optimal"))
     ap.add_argument("--max-points", type=int, default=80, help="points kept per profile (HandEyeOptions.max_points)")
     ap.add_argument("--candidates", type=int, default=600, help="candidate views of the optimal plan")
+    ap.add_argument("--criterion", default="target", choices=("target", "translation"),
+                    help="the optimal plan's criterion (bimadapt.sense.handeye_plan.CRITERIA)")
+    ap.add_argument("--sensor-noise", default="beam", choices=("beam", "normal"),
+                    help="the estimator's range-noise model (HandEyeOptions.sensor_noise)")
+    ap.add_argument("--bound-poses", default="30,60,100", help="pose counts of --bound")
     args = ap.parse_args(argv)
     artefact = parse_artefact(args.artefact)
     mm0, deg0 = sigmas(0.03, 0.01, args.reading)
     print(f"load average {os.getloadavg()[0]:.1f} (times are CPU seconds of this process); {artefact.spec}, "
           f"{args.weighting}, {args.plan} plan, repeatability 0.03 mm / 0.01 deg read as "
           f"{'ISO 9283' if args.reading == 'iso' else '1-sigma per axis'}: 1-sigma {mm0:.4f} mm / {deg0:.4f} deg per axis")
-    seeds = range(HELD_OUT, HELD_OUT + args.seeds)
-    report = {"reading": args.reading, "plan": args.plan, "per_axis_sigma": [mm0, deg0]}
+    first = DEV if args.dev else HELD_OUT
+    seeds = range(first, first + args.seeds)
+    print(f"seeds {first}..{first + args.seeds - 1} ({'development' if args.dev else 'held-out'})")
+    report = {"reading": args.reading, "plan": args.plan, "criterion": args.criterion, "sensor_noise": args.sensor_noise, "per_axis_sigma": [mm0, deg0],
+              "seeds": [first, first + args.seeds - 1]}
     if args.bound:
         print("bounds (the plan at the nominal truth):")
-        report["bounds"] = bounds(artefact, args.reading, args.plan, max_points=args.max_points)
+        report["bounds"] = bounds(artefact, args.reading, args.plan, tuple(int(v) for v in args.bound_poses.split(",")),
+                                  max_points=args.max_points, criterion=args.criterion, candidates=args.candidates,
+                                  sensor_noise=args.sensor_noise)
     Tbf = None
     if args.plan == "optimal":
         c0 = time.process_time()
         Tbf = plan_flange_poses(artefact, args.poses, "optimal",
-                                HandEyeOptions(pose_sigma_mm=mm0, pose_sigma_deg=deg0, max_points=args.max_points),
-                                args.candidates)
+                                HandEyeOptions(pose_sigma_mm=mm0, pose_sigma_deg=deg0, max_points=args.max_points,
+                                               sensor_noise=args.sensor_noise),
+                                args.candidates, args.criterion)
         print(f"optimal plan of {args.poses} poses: {time.process_time() - c0:.1f} s CPU")
     for cname, (mm, deg, noise) in CONDITIONS.items():
         if args.realistic_only and cname != "realistic":
             continue
         mm, deg = sigmas(mm, deg, args.reading)
         rows = calibration_errors(seeds, mm, deg, n_poses=args.poses, noise_scale=noise, artefact=artefact,
-                                  weighting=args.weighting, T_base_flange=Tbf, max_points=args.max_points)
+                                  weighting=args.weighting, T_base_flange=Tbf, max_points=args.max_points,
+                                  sensor_noise=args.sensor_noise)
         s = summarise(rows)
         report[cname] = {"summary": s, "rows": rows}
         print(f"{cname:24s} n={s['n']} refused={s['refused']}  p50 {s['p50_mm']:.4f} mm / {s['p50_deg']:.5f} deg  "

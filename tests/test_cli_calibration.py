@@ -57,6 +57,7 @@ def test_a_wrong_artefact_size_is_refused_and_no_cell_is_written(simulated, tmp_
                  "--artefact", "sphere:d=51", "-o", str(new)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "diameter" in err[0]
+    assert "[refused: wrong_size]" in err[0] or "[refused: residuals]" in err[0]  # the typed reason (Refusal)
     assert not new.exists()
 
 

@@ -109,6 +109,10 @@ def plan_poses(centre, sphere: Sphere, spec: ProfilerSpec, T_flange_sensor, n: i
 
 TARGET = (0.01, 0.005)
 """Issue 18's target (mm, deg): the weights of the optimal plan's criterion."""
+CRITERIA = {"target": (1.0 / TARGET[0] ** 2, 1.0 / TARGET[1] ** 2), "translation": (1.0, 0.0)}
+"""optimal_plan's criteria: weights (per mm^2 of the translation's variances, per deg^2 of the
+rotation's) of the A-optimal sum. "target": both against issue 18's TARGET; "translation": the
+translation block alone (the trace of its covariance, the mean squared translation error)."""
 
 
 def candidate_sensor_poses(centre, artefact, spec: ProfilerSpec, n: int = 600, seed: int = 0,
@@ -190,7 +194,7 @@ class OptimalPlan:
 
 
 def optimal_plan(centre, artefact, cell, n: int = 30, candidates: int = 600, seed: int = 0, options=None,
-                 exchange_rounds: int = 2, max_tilt_deg: float = 70.0) -> OptimalPlan:
+                 exchange_rounds: int = 2, max_tilt_deg: float = 70.0, criterion: str = "target") -> OptimalPlan:
     """``n`` flange poses chosen for information: from ``candidates`` random views
     (candidate_sensor_poses) the reachable ones (cell_reachable) whose noise-free profile at the
     believed mount has at least 2 x min_points points, greedily the pose that most lowers the
@@ -199,8 +203,10 @@ def optimal_plan(centre, artefact, cell, n: int = 30, candidates: int = 600, see
     information of the GLS estimate), then ``exchange_rounds`` passes of exchanging each chosen pose
     for the best other candidate (Fedorov's exchange) while it lowers the criterion. No pose twice.
 
-    options : HandEyeOptions of the noise (default: HandEyeOptions.for_cell(cell)). Raises
-    ValueError when fewer than ``n`` candidates are usable.
+    options : HandEyeOptions of the noise (default: HandEyeOptions.for_cell(cell)). criterion : a
+    key of CRITERIA, the weights of the sum ("target": sum_j C_jj / TARGET_j^2 as above;
+    "translation": the trace of the translation block). Raises ValueError when fewer than ``n``
+    candidates are usable.
     """
     from .handeye import HandEyeOptions, pose_information
 
@@ -222,7 +228,9 @@ def optimal_plan(centre, artefact, cell, n: int = 30, candidates: int = 600, see
                          f"for {n} poses: place the artefact nearer the robot")
     F = F[use]
     w = np.zeros(F.shape[1])
-    w[:3], w[3:6] = 1.0 / TARGET[0] ** 2, 1.0 / TARGET[1] ** 2
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion: '{criterion}' is not one of {', '.join(CRITERIA)}")
+    w[:3], w[3:6] = CRITERIA[criterion]
     ridge = 1e-9 * np.trace(F.sum(axis=0)) / F.shape[1] * np.eye(F.shape[1])
 
     def crit(Fs):
