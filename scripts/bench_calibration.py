@@ -16,8 +16,11 @@ remaining error causes at points of the field of view, x in +-80 mm, z in 400..6
 of seeds whose per-axis errors lie within 2 of the stated sigmas, and the CPU time per calibration.
 Target (issue 18): p95 <= 0.01 mm and <= 0.005 deg in the realistic condition.
 
-    .venv/bin/python scripts/bench_calibration.py [--seeds 20] [--artefact sphere:d=50] [--weighting gls|ols]
-        [--reading iso|sigma] [--plan spread|optimal] [--max-points 80] [--bound] [--json out.json]
+    .venv/bin/python scripts/bench_calibration.py [--seeds 20] [--dev] [--artefact sphere:d=50] [--weighting gls|ols]
+        [--reading iso|sigma] [--plan spread|optimal] [--criterion target|translation] [--sensor-noise beam|normal]
+        [--max-points 80] [--candidates 600] [--bound [--bound-poses 30,60,100]] [--json out.json]
+
+``--dev`` runs the development seeds 0.. instead (tune on those; report the held-out ones).
 
 ``--plan optimal`` scans from the information-optimal plan (bimadapt.sense.handeye_plan.optimal_plan:
 greedy target-weighted A-optimal selection from 600 (``--candidates``) candidate views, made once at the
