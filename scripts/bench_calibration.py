@@ -97,7 +97,7 @@ def plan_flange_poses(artefact, n_poses, plan="spread", options=None, candidates
 
 
 def calibration_errors(seeds, pose_sigma_mm, pose_sigma_deg, n_poses=30, noise_scale=1.0, artefact=Sphere(50.0),
-                       weighting="gls", T_base_flange=None, max_points=80, sensor_noise="beam"):
+                       weighting="gls", T_base_flange=None, max_points=80, sensor_noise="normal"):
     cell = default_cell()
     sphere = artefact
     rows = []
@@ -209,7 +209,7 @@ def perfect_view_bound(n, sigma_mm, sigma_deg, t0, rng):
 
 
 def bounds(artefact, reading="iso", plan="spread", poses=(30, 60, 100), max_points=80, rng=None, criterion="target",
-           candidates=600, sensor_noise="beam"):
+           candidates=600, sensor_noise="normal"):
     """The plan's Cramer-Rao bound (realistic noise, and robot noise alone) and the plan-free bound."""
     rng = np.random.default_rng(0) if rng is None else rng
     cell = default_cell()
@@ -261,7 +261,7 @@ def main(argv=None):
     ap.add_argument("--candidates", type=int, default=600, help="candidate views of the optimal plan")
     ap.add_argument("--criterion", default="target", choices=("target", "translation"),
                     help="the optimal plan's criterion (bimadapt.sense.handeye_plan.CRITERIA)")
-    ap.add_argument("--sensor-noise", default="beam", choices=("beam", "normal"),
+    ap.add_argument("--sensor-noise", default="normal", choices=("beam", "normal"),
                     help="the estimator's range-noise model (HandEyeOptions.sensor_noise)")
     ap.add_argument("--bound-poses", default="30,60,100", help="pose counts of --bound")
     args = ap.parse_args(argv)

@@ -105,11 +105,13 @@ class HandEyeOptions:
         rims; artefact.edge_distance) are left out of the final GLS fit, its covariance and the plan's
         bound: there a pose error moves a point across the edge, its distance is not linear in the
         error and the stated sigma would be optimistic (default 1.0 mm).
-    sensor_noise : how the range noise enters a point's distance to the surface: "beam" (default)
-        along the laser's ray, so sigma |cos(incidence)| along the normal (a profiler measures range;
-        BEAM_COS_FLOOR near grazing), in the GLS weights, the covariance and the plan's bound;
-        "normal": sigma along the normal whatever the incidence (the first measurements). The
-        residual check and the outlier gate keep the full sigma (conservative).
+    sensor_noise : how the range noise enters a point's distance to the surface: "normal" (default)
+        sigma along the normal whatever the incidence; "beam" along the laser's ray, so sigma
+        |cos(incidence)| along the normal (a profiler measures range; BEAM_COS_FLOOR near grazing),
+        in the GLS weights, the covariance and the plan's bound. "beam" states the plate's sigmas
+        truer on the development seeds but slightly optimistic on the held-out ones (docs/robot-cell.md),
+        so the conservative "normal" stays the default. The residual check and the outlier gate keep
+        the full sigma.
     """
 
     sensor_sigma_mm: float = 0.02
@@ -123,7 +125,7 @@ class HandEyeOptions:
     diameter_tolerance_mm: float = 0.05
     weighting: str = "gls"
     edge_margin_mm: float = 1.0
-    sensor_noise: str = "beam"
+    sensor_noise: str = "normal"
 
     def __post_init__(self):
         if self.sensor_noise not in ("beam", "normal"):
