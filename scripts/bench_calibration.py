@@ -197,6 +197,40 @@ def specimens(rows, pose_sigma=None):
     return out
 
 
+def base_registration_errors(seeds, placements=4, centre_sigma_mm=0.02):
+    """Base-to-base registration (bimadapt.sense.base_registration.register_bases) over seeded
+    cells: robot b's base 2.4 m across from a's, turned ~180 deg about z (+-5 deg and +-50 mm drawn
+    per seed); the sphere at ``placements`` places drawn in a 600 x 600 x 300 mm box between them,
+    its centre measured by each robot with Gaussian noise ``centre_sigma_mm`` per axis. Returns the
+    p50 / p95 of the translation (mm, at b's origin) and rotation (deg) error, the p95 of the largest
+    error at the box's corners ("at the work") and the share within 2 stated sigmas."""
+    from bimadapt.frames import pose_from_xyzabc, transform_points
+    from bimadapt.sense.base_registration import register_bases
+
+    mm, deg, within, work = [], [], [], []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        T = pose_from_xyzabc(*(np.array([2400.0, 0, 0]) + rng.normal(scale=50.0, size=3)),
+                             *rng.normal(scale=[1.0, 1.0, 5.0]) + (0.0, 0.0, 180.0))
+        a = np.array([1200.0, 0.0, 300.0]) + rng.uniform(-1, 1, (placements, 3)) * (300.0, 300.0, 150.0)
+        b = transform_points(invert(T), a)
+        reg = register_bases(a + rng.normal(scale=centre_sigma_mm, size=a.shape),
+                             b + rng.normal(scale=centre_sigma_mm, size=b.shape), sigma_mm=centre_sigma_mm)
+        e_mm, e_deg = hand_eye_error(reg.T_a_b, T)
+        # at the work: the largest displacement of the box's corners mapped from b into a
+        box = np.array([[1200.0 + x, y, 300.0 + z] for x in (-300, 300) for y in (-300, 300) for z in (-150, 150)])
+        bw = transform_points(invert(T), box)
+        work.append(float(np.linalg.norm(transform_points(reg.T_a_b, bw) - box, axis=1).max()))
+        mm.append(e_mm)
+        deg.append(e_deg)
+        dt = reg.T_a_b[:3, 3] - T[:3, 3]
+        within.append(bool(np.all(np.abs(dt) <= 2 * reg.sigma_mm)))
+    return {"placements": placements, "centre_sigma_mm": centre_sigma_mm,
+            "p50_mm": float(np.percentile(mm, 50)), "p95_mm": float(np.percentile(mm, 95)),
+            "p50_deg": float(np.percentile(deg, 50)), "p95_deg": float(np.percentile(deg, 95)),
+            "p95_work_mm": float(np.percentile(work, 95)), "within_2sigma_translation": float(np.mean(within))}
+
+
 def perfect_view_bound(n, sigma_mm, sigma_deg, t0, rng):
     """p95 (mm, deg) of the hand-eye error when every pose's sensor pose were seen exactly (module
     docstring): no plan or artefact does better."""
@@ -261,6 +295,8 @@ def main(argv=None):
     ap.add_argument("--candidates", type=int, default=600, help="candidate views of the optimal plan")
     ap.add_argument("--criterion", default="target", choices=("target", "translation"),
                     help="the optimal plan's criterion (bimadapt.sense.handeye_plan.CRITERIA)")
+    ap.add_argument("--bases", action="store_true", help="also the base-to-base registration (sense.base_registration)")
+    ap.add_argument("--bases-only", action="store_true", help="with --bases: only that")
     ap.add_argument("--sensor-noise", default="normal", choices=("beam", "normal"),
                     help="the estimator's range-noise model (HandEyeOptions.sensor_noise)")
     ap.add_argument("--bound-poses", default="30,60,100", help="pose counts of --bound")
@@ -275,6 +311,16 @@ def main(argv=None):
     print(f"seeds {first}..{first + args.seeds - 1} ({'development' if args.dev else 'held-out'})")
     report = {"reading": args.reading, "plan": args.plan, "criterion": args.criterion, "sensor_noise": args.sensor_noise, "per_axis_sigma": [mm0, deg0],
               "seeds": [first, first + args.seeds - 1]}
+    if args.bases:
+        for k, sig in ((3, 0.02), (4, 0.02), (6, 0.02), (4, 0.05)):
+            b = base_registration_errors(seeds, k, sig)
+            report.setdefault("bases", []).append(b)
+            print(f"base registration, {k} placements, centres 1-sigma {sig} mm per axis: p50 {b['p50_mm']:.4f} mm / "
+                  f"{b['p50_deg']:.5f} deg, p95 {b['p95_mm']:.4f} mm / {b['p95_deg']:.5f} deg (at b's origin), at the work p95 "
+                  f"{b['p95_work_mm']:.4f} mm, translation within "
+                  f"2 stated sigma {100 * b['within_2sigma_translation']:.0f} %", flush=True)
+        if args.bases_only:
+            return
     if args.bound:
         print("bounds (the plan at the nominal truth):")
         report["bounds"] = bounds(artefact, args.reading, args.plan, tuple(int(v) for v in args.bound_poses.split(",")),
