@@ -1,9 +1,10 @@
 """Benchmark of the hand-eye calibration (bimadapt.sense.handeye) against issue 18's targets.
 
-Protocol: 20 seeded cells (held-out seeds 1000-1019; seeds 0-19 were used while developing), each
+Protocol: 20 seeded cells (held-out seeds 3000-3019; seeds 0-19 and the former held-out 1000-1019
+were used while developing), each
 with a true hand-eye transform that differs from the dissertation cell's believed one by a random
-error of up to 2 mm and 1 deg (magnitudes uniform, directions random); the sphere d=50 at
-(1500, 0, 300) mm; 30 flange poses from the default plan (bimadapt.sense.handeye_plan); the
+error of up to 2 mm and 1 deg (magnitudes uniform, directions random); the artefact (default the
+plate d=30, t=10 of the CLI) at (1500, 0, 300) mm; 30 flange poses from the default plan (bimadapt.sense.handeye_plan); the
 Gocator 2350's range noise (0.02 mm); the robot's repeatability on every recorded flange pose:
 0.03 mm / 0.01 deg ("realistic", the issue's condition), and for context 0 / 0 ("ideal robot") and
 0.03 mm / 0 deg ("translation jitter only"). ``--reading iso`` (the default) reads these figures as
@@ -16,15 +17,15 @@ remaining error causes at points of the field of view, x in +-80 mm, z in 400..6
 of seeds whose per-axis errors lie within 2 of the stated sigmas, and the CPU time per calibration.
 Target (issue 18): p95 <= 0.01 mm and <= 0.005 deg in the realistic condition.
 
-    .venv/bin/python scripts/bench_calibration.py [--seeds 20] [--dev] [--artefact sphere:d=50] [--weighting gls|ols]
+    .venv/bin/python scripts/bench_calibration.py [--seeds 20] [--dev|--consulted] [--artefact sphere:d=50] [--weighting gls|ols]
         [--reading iso|sigma] [--plan spread|optimal] [--criterion target|translation] [--sensor-noise beam|normal]
-        [--max-points 80] [--candidates 600] [--bound [--bound-poses 30,60,100]] [--json out.json]
+        [--max-points 200] [--candidates 600] [--bound [--bound-poses 30,60,100]] [--json out.json]
 
 ``--dev`` runs the development seeds 0.. instead (tune on those; report the held-out ones).
 
 ``--plan optimal`` scans from the information-optimal plan (bimadapt.sense.handeye_plan.optimal_plan:
 greedy target-weighted A-optimal selection from 600 (``--candidates``) candidate views, made once at the
-believed mount, the same for every seed); ``spread`` (default) the fixed spread of plan_poses.
+believed mount, the same for every seed; the default); ``spread`` the fixed spread of plan_poses.
 
 ``--bound`` prints what the robot's repeatability alone allows: the Cramer-Rao bound of the plan
 (bimadapt.sense.handeye.plan_bound: the linearised covariance of the best unbiased estimate from
@@ -54,6 +55,7 @@ import time
 
 import numpy as np
 
+from bimadapt.defaults import CALIBRATION_ARTEFACT
 from bimadapt.frames import invert
 from bimadapt.hardware.repeatability import Repeatability
 from bimadapt.model.cell import default_cell
@@ -69,9 +71,12 @@ from bimadapt.sense.handeye import (
 from bimadapt.sense.handeye_plan import optimal_plan, plan_poses
 from bimadapt.sense.handeye_sim import DEFAULT_AT, artefact_pose, artefact_profiles, flange_poses, simulate_calibration
 
-HELD_OUT = 1000
+HELD_OUT = 3000
+CONSULTED = 1000
 DEV = 0
-"""Development seeds (``--dev``: DEV.. DEV + seeds - 1): tune on these, report HELD_OUT."""
+"""Development seeds (``--dev``: DEV.. DEV + seeds - 1): tune on these, report HELD_OUT. Seeds
+1000.. (``--consulted``) were the held-out set of sessions 4-6; several settings were compared on
+them, so they count as development seeds now."""
 CONDITIONS = {"realistic": (0.03, 0.01, 1.0), "robot noise only": (0.03, 0.01, 0.0),
               "translation jitter only": (0.03, 0.0, 1.0), "ideal robot": (0.0, 0.0, 1.0)}
 """name: (repeatability mm, deg, sensor noise scale)."""
@@ -97,7 +102,7 @@ def plan_flange_poses(artefact, n_poses, plan="spread", options=None, candidates
 
 
 def calibration_errors(seeds, pose_sigma_mm, pose_sigma_deg, n_poses=30, noise_scale=1.0, artefact=Sphere(50.0),
-                       weighting="gls", T_base_flange=None, max_points=80, sensor_noise="normal"):
+                       weighting="gls", T_base_flange=None, max_points=HandEyeOptions.max_points, sensor_noise="normal"):
     cell = default_cell()
     sphere = artefact
     rows = []
@@ -242,7 +247,7 @@ def perfect_view_bound(n, sigma_mm, sigma_deg, t0, rng):
     return float(np.percentile(np.linalg.norm(v, axis=1), 95)), float(np.percentile(np.linalg.norm(w, axis=1), 95))
 
 
-def bounds(artefact, reading="iso", plan="spread", poses=(30, 60, 100), max_points=80, rng=None, criterion="target",
+def bounds(artefact, reading="iso", plan="spread", poses=(30, 60, 100), max_points=HandEyeOptions.max_points, rng=None, criterion="target",
            candidates=600, sensor_noise="normal"):
     """The plan's Cramer-Rao bound (realistic noise, and robot noise alone) and the plan-free bound."""
     rng = np.random.default_rng(0) if rng is None else rng
@@ -280,18 +285,20 @@ def bounds(artefact, reading="iso", plan="spread", poses=(30, 60, 100), max_poin
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--dev", action="store_true", help="the development seeds (0..) instead of the held-out 1000..")
+    ap.add_argument("--dev", action="store_true", help="the development seeds (0..) instead of the held-out 3000..")
+    ap.add_argument("--consulted", action="store_true", help="seeds 1000.., the former held-out set")
     ap.add_argument("--json", default=None)
     ap.add_argument("--specimens", action="store_true", help="also the five specimen-realistic plans")
     ap.add_argument("--realistic-only", action="store_true", help="skip the context conditions")
-    ap.add_argument("--artefact", default="sphere:d=50", help="sphere:d=50, step:h=20 or plate:d=30,t=10")
+    ap.add_argument("--artefact", default=CALIBRATION_ARTEFACT,
+                    help=f"sphere:d=50, step:h=20 or plate:d=30,t=10 (default {CALIBRATION_ARTEFACT}, as the CLI's)")
     ap.add_argument("--weighting", default="gls", choices=("gls", "ols"))
     ap.add_argument("--bound", action="store_true", help="print the Cramer-Rao bounds first")
     ap.add_argument("--poses", type=int, default=30, help="flange poses per calibration (target: <= 30)")
     ap.add_argument("--reading", default="iso", choices=("iso", "sigma"),
                     help="0.03 mm / 0.01 deg as ISO 9283 repeatability (default) or as a 1-sigma per axis")
-    ap.add_argument("--plan", default="spread", choices=("spread", "optimal"))
-    ap.add_argument("--max-points", type=int, default=80, help="points kept per profile (HandEyeOptions.max_points)")
+    ap.add_argument("--plan", default="optimal", choices=("spread", "optimal"), help="default optimal, as the CLI's")
+    ap.add_argument("--max-points", type=int, default=HandEyeOptions.max_points, help="points kept per profile (HandEyeOptions.max_points)")
     ap.add_argument("--candidates", type=int, default=600, help="candidate views of the optimal plan")
     ap.add_argument("--criterion", default="target", choices=("target", "translation"),
                     help="the optimal plan's criterion (bimadapt.sense.handeye_plan.CRITERIA)")
@@ -306,9 +313,9 @@ def main(argv=None):
     print(f"load average {os.getloadavg()[0]:.1f} (times are CPU seconds of this process); {artefact.spec}, "
           f"{args.weighting}, {args.plan} plan, repeatability 0.03 mm / 0.01 deg read as "
           f"{'ISO 9283' if args.reading == 'iso' else '1-sigma per axis'}: 1-sigma {mm0:.4f} mm / {deg0:.4f} deg per axis")
-    first = DEV if args.dev else HELD_OUT
+    first = DEV if args.dev else CONSULTED if args.consulted else HELD_OUT
     seeds = range(first, first + args.seeds)
-    print(f"seeds {first}..{first + args.seeds - 1} ({'development' if args.dev else 'held-out'})")
+    print(f"seeds {first}..{first + args.seeds - 1} ({'held-out' if first == HELD_OUT else 'development'})")
     report = {"reading": args.reading, "plan": args.plan, "criterion": args.criterion, "sensor_noise": args.sensor_noise, "per_axis_sigma": [mm0, deg0],
               "seeds": [first, first + args.seeds - 1]}
     if args.bases:

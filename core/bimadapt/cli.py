@@ -395,7 +395,8 @@ def _cell_parser(verb: str) -> argparse.ArgumentParser:
         c.set_defaults(func=_cmd_cell_tcp)
     elif verb == "plan-calibration":
         c.description = "flange poses to scan a calibration artefact from: a CSV and a KRL program"
-        c.add_argument("--artefact", default="sphere:d=50", metavar="sphere:d=MM|step:h=MM|plate:d=MM,t=MM")
+        c.add_argument("--artefact", default=D.CALIBRATION_ARTEFACT, metavar="sphere:d=MM|step:h=MM|plate:d=MM,t=MM",
+                       help=f"default {D.CALIBRATION_ARTEFACT}")
         c.add_argument("--at", required=True, metavar="X,Y,Z[,A]",
                        help="the sphere's centre (a step block's or plate's origin, A its turn about the vertical, "
                             "deg) in the robot's $WORLD, mm")
@@ -407,7 +408,8 @@ def _cell_parser(verb: str) -> argparse.ArgumentParser:
         c.set_defaults(func=_cmd_cell_plan)
     else:
         c.description = "simulated calibration scans of an artefact from a cell whose true hand-eye differs"
-        c.add_argument("--artefact", default="sphere:d=50", metavar="sphere:d=MM|step:h=MM|plate:d=MM,t=MM")
+        c.add_argument("--artefact", default=D.CALIBRATION_ARTEFACT, metavar="sphere:d=MM|step:h=MM|plate:d=MM,t=MM",
+                       help=f"default {D.CALIBRATION_ARTEFACT}")
         c.add_argument("--at", default=None, metavar="X,Y,Z[,A]", help="artefact's place, mm (default 1500,0,300)")
         c.add_argument("--poses", type=int, default=30)
         c.add_argument("--seed", type=int, default=0)

@@ -29,6 +29,10 @@ DEMO_CONDITION = "realistic"
 """``bimadapt demo`` / demo.run_demo: as the host's."""
 CONDITIONS = ("ideal", "realistic")
 """The simulation conditions (sense.simulate.IDEAL / REALISTIC)."""
+CALIBRATION_ARTEFACT = "plate:d=30,t=10"
+"""``bimadapt cell plan-calibration`` / ``simulate-calibration --artefact``: the plate with a hole,
+the artefact whose 30-pose hand-eye calibration reaches issue 18's target (sphere: 0.039 mm p95;
+docs/robot-cell.md)."""
 
 
 def as_built_default_text() -> str:

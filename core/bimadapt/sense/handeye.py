@@ -91,8 +91,9 @@ class HandEyeOptions:
     min_poses : fewest usable poses (default 8: 9 unknowns, 3 constraints per profile, so 3 is
         the bare minimum; 8 leaves redundancy to see an outlying pose).
     min_points : fewest sphere points for a profile to count (default 20).
-    max_points : each profile is thinned evenly to at most this many points (default 80: with the
-        robot's repeatability dominating, more points per pose add time, not accuracy).
+    max_points : each profile is thinned evenly to at most this many points (default 200: on the
+        development seeds the plate's 30-pose p95 goes from 0.0120 mm at 80 points to 0.0093 mm at
+        200, for about twice the CPU, ~4.5 s per calibration).
     max_condition : largest condition number of the column-equilibrated Jacobian (default 1e3;
         a good set of 30 poses gives about 10-30, parallel poses 1e6 and more).
     residual_factor : refuse when the residual RMS exceeds this many times the expected RMS.
@@ -119,7 +120,7 @@ class HandEyeOptions:
     pose_sigma_deg: float = DEFAULT_REPEATABILITY.sigma_deg
     min_poses: int = 8
     min_points: int = 20
-    max_points: int = 80
+    max_points: int = 200
     max_condition: float = 1e3
     residual_factor: float = 1.5
     diameter_tolerance_mm: float = 0.05
