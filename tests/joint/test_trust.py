@@ -4,7 +4,8 @@ family's development set (sense.field.DEV_SEEDS; never the held-out seeds)."""
 import numpy as np
 
 from bimadapt import bench
-from bimadapt.joint.perceive import UNTRUSTED, Doubt
+from bimadapt.joint.perceive import NO_FIT, UNTRUSTED, UNTRUSTED_DOUBTS, Doubt
+from bimadapt.match.methods import association_options
 from bimadapt.pipeline import PerceptionOptions, perceive
 from bimadapt.sense.field import DEV_SEEDS
 
@@ -15,13 +16,29 @@ def _case(root, model, seed=DEV_SEEDS[0], condition="ideal"):
     return bench._simulate(case)
 
 
-def test_a_width_error_of_0_7_mm_is_flagged_untrusted_with_its_reason_not_delivered_silently(root):
-    # butt bevel, DEV seed 1000, ideal: at profiles 22-33 B's fit settles 0.7 mm off on its top face
-    # while its bevel face's returns, outside the refinement's gate, pull on nothing: a 0.02 mm width
-    # sigma. Before, these profiles were delivered as usable and unflagged (silent errors).
+def test_a_bevel_face_left_outside_the_gate_is_refitted_and_the_profile_perceived_directly(root):
+    # butt bevel, DEV seed 1000, ideal: at profiles 22-33 B's refinement from the scene pose settled
+    # 0.7 mm off on its top face, its bevel face's 21 returns outside the gate: under the 5 % share
+    # of B's 443 points that asked for a wide refit, so they were UNTRUSTED (UNEXPLAINED). A count of
+    # points left out (AssociationOptions.refit_outliers) asks for it: fitted right, direct
     scene, joint, spec, run = _case(root, "butt_bevel")
     profiles = [20, 25, 28]
     pj = perceive(scene, joint, run.sim.scan, spec=spec, options=PerceptionOptions(), profiles=profiles)
+    e = bench._errors(pj, run.truth, joint)
+    for i in profiles:
+        assert abs(e["width"][i]) < 0.15 and e["position"][i] < 0.15, (i, e["width"][i], e["position"][i])
+        assert pj.direct[i] and pj.doubts[i] & int(UNTRUSTED_DOUBTS) == 0, pj.messages[i]
+
+
+def test_a_width_error_of_0_7_mm_is_flagged_untrusted_with_its_reason_not_delivered_silently(root):
+    # the same profiles with the share alone asking for the refit (the fit of before): B 0.7 mm off
+    # on its top face while its bevel face's returns, outside the refinement's gate, pull on nothing:
+    # a 0.02 mm width sigma. Those returns are the evidence: UNTRUSTED, with its reason
+    scene, joint, spec, run = _case(root, "butt_bevel")
+    profiles = [20, 25, 28]
+    assoc = association_options(PerceptionOptions(), spec, joint).with_(refit_outliers=10 ** 6)
+    pj = perceive(scene, joint, run.sim.scan, spec=spec, options=PerceptionOptions(association=assoc),
+                  profiles=profiles)
     e = bench._errors(pj, run.truth, joint)
     for i in (25, 28):
         assert e["width"][i] > bench.SILENT_WIDTH_MM  # the known error is there
@@ -50,4 +67,26 @@ def test_the_stated_uncertainty_covers_the_error_of_an_ideal_lap(root):
     fits_only = perceive(scene, joint, run.sim.scan, spec=spec, profiles=profiles,
                          options=PerceptionOptions(section_sigma_mm=0.0, edge_break_shares=(0.0, 0.0)))
     assert np.mean(np.abs(e["lateral"][m]) <= 2.0 * fits_only.sigma_lateral_mm[m]) < 0.5
+
+
+
+def test_a_refinement_crawling_at_its_capped_step_goes_on_until_it_converges(root):
+    # tee square, DEV seed 1010, ideal, profile 5: the plate's refinement moves 0.08 mm per
+    # iteration (its step capped at the shrunk gate) and stopped at max_iterations 0.55 mm short,
+    # reported ok: a 0.65 mm width error delivered directly. It now goes on from where it stopped
+    scene, joint, spec, run = _case(root, "tee_square", seed=1010)
+    pj = perceive(scene, joint, run.sim.scan, spec=spec, options=PerceptionOptions(), profiles=[3, 5])
+    e = bench._errors(pj, run.truth, joint)
+    for i in (3, 5):
+        assert pj.direct[i] and abs(e["width"][i]) < 0.2, (i, e["width"][i], pj.messages[i])
+
+
+def test_a_refinement_that_does_not_converge_is_no_fit_never_ok(root):
+    # the same profile with 3 iterations and no continuation: a refinement still moving when its
+    # iterations run out is not a fit, on every path (before, it was ok and direct, 0.65 mm off)
+    scene, joint, spec, run = _case(root, "tee_square", seed=1010)
+    assoc = association_options(PerceptionOptions(), spec, joint)
+    assoc = assoc.with_(refine_continuations=0, refine=assoc.refine.with_(max_iterations=3))
+    pj = perceive(scene, joint, run.sim.scan, spec=spec, options=PerceptionOptions(association=assoc), profiles=[5])
+    assert not pj.ok[5] and not pj.direct[5] and pj.flags[5] & NO_FIT
 

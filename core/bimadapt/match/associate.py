@@ -47,6 +47,10 @@ from .refine import (DEGENERATE, PreparedModel, beam_step_of, focus_array, prior
                      static_params, with_camera)
 from .types import IDENTITY, FitResult, Pose2D, SearchWindow, check_model, check_points, model_segments, no_fit
 
+NOT_CONVERGED = "refinement did not converge"
+"""The message of a workpiece fit whose refinement was still moving after its iterations
+(AssociationOptions.refine_continuations)."""
+
 _ZERO33 = np.zeros((3, 3))
 
 
@@ -323,6 +327,13 @@ def fit_scene(scene: SceneModel, points, initial: Pose2D = IDENTITY, window: Sea
                      inliers=fine.inliers, rms_mm=fine.rms_mm)
 
 
+def _moved(a: Pose2D, b: Pose2D, prep: PreparedModel) -> float:
+    """How far (mm) pose b moves a prepared model against pose a, at most: its centre's shift plus
+    the rotation's arc at its radius."""
+    ca, cb = a.apply(prep.cm[None])[0], b.apply(prep.cm[None])[0]
+    return float(math.hypot(cb[0] - ca[0], cb[1] - ca[1]) + abs(math.radians(b.theta - a.theta)) * prep.rv_max)
+
+
 def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_step: float | None = None,
                   others_sorted: bool = False, _arrays=None) -> FitResult:
     """Re-register one workpiece on its own points (n, 2) mm around the scene pose ``around``, in a
@@ -339,8 +350,29 @@ def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_s
     # the other objects where the scene fit put them: a nearer hit of theirs beyond an edge occludes
     # it only if their geometry crosses the first empty ray in front of the edge
     blockers = posed_segments(pr[("blockers", wid)], around)
+    max_it = pr["wp_refine"].max_iterations
+    settle_mm = pr["wp_refine"].gate_sigmas * pr["wp_refine"].sigma_mm
 
     def refine_from(start: Pose2D, prior=None, focused: bool = True, wide: bool = False) -> FitResult:
+        # a refinement that ran out of iterations has not converged (its steps are capped at the
+        # gate, 4 sigma once it has shrunk: a start 1 mm off takes a dozen): go on from where it
+        # stopped. One that comes back to within its final gate of where it went on from has
+        # settled (its brackets' discrete states can alternate, a few hundredths of a mm apart);
+        # one still moving after that is no fit (its covariance is at no optimum)
+        fit = refine_once(start, prior, focused, wide)
+        for _ in range(o.refine_continuations):
+            if not (fit.ok and fit.evaluations >= max_it):
+                return fit
+            nxt = refine_once(fit.pose, prior, focused, wide)
+            if nxt.ok and _moved(fit.pose, nxt.pose, pr[("lines", wid)]) <= settle_mm:
+                return nxt
+            fit = nxt
+        if fit.ok and fit.evaluations >= max_it:
+            return no_fit(str(wid), len(points), f"workpiece {wid!r}: {NOT_CONVERGED} in "
+                                                 f"{(o.refine_continuations + 1) * max_it} iterations", around)
+        return fit
+
+    def refine_once(start: Pose2D, prior=None, focused: bool = True, wide: bool = False) -> FitResult:
         focus = pr.get(("focus", wid)) if focused else None
         if _arrays is None:
             bl = [np.vstack([s[:2], s[2:]]) for s in blockers]
@@ -384,7 +416,7 @@ def fit_workpiece(scene: SceneModel, wid, points, others, around: Pose2D, beam_s
     if o.workpiece_search == "refine-first":
         # fast path: refine from the scene pose; the window's branch and bound only when that fails
         fine = held_by_scene(refine_from(around))
-        if fine.ok and fine.inliers < (1.0 - o.refit_outlier_share) * len(points):
+        if fine.ok and len(points) - fine.inliers > min(o.refit_outliers, o.refit_outlier_share * len(points)):
             # started too far off, the refinement settles on the faces its gate reaches and never
             # sees the others (a twisted workpiece's bevel face, when the scene fit is a compromise
             # of both): again with the window's half-width for a gate, the fit explaining more kept

@@ -216,9 +216,14 @@ class AssociationOptions:
     scene_refine_iterations: int = 4
     workpiece_search: str = "refine-first"
     refit_outlier_share: float = 0.05
-    """With 'refine-first': a refined fit that leaves more than this share of the workpiece's points
-    outside its gate is refined again from the scene pose with the window's half-width for its first
-    gate, and the fit explaining more points is kept."""
+    refit_outliers: int = 5
+    """With 'refine-first': a refined fit that leaves more than this share of the workpiece's points,
+    or more than ``refit_outliers`` of them, outside its gate is refined again from the scene pose
+    with the window's half-width for its first gate, and the fit explaining more points is kept (a
+    count as well as a share: a long face's points outnumber a bevel face's left out 20 to 1)."""
+    refine_continuations: int = 3
+    """A workpiece refinement that runs out of iterations (``refine.max_iterations``) goes on from
+    where it stopped up to this many times; one still moving then is 'no fit'."""
     degenerate_prior: tuple | None = None
     """None: a workpiece fit whose points leave a direction undetermined is a 'no fit'. Else (mm, mm,
     deg): first its far edges place it (focus off), failing that a prior of these 1-sigma at the
