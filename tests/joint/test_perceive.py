@@ -29,7 +29,10 @@ def test_designed_corners_appear_in_the_scan_plane_at_the_standoff(plan):
 
 
 def test_identity_fits_give_back_the_designed_joint(plan):
-    pj = _run(plan, np.zeros((2, 3)))
+    # theta's sigma 0.001 deg (0.01 deg moves a corner 500 mm away by 0.09 mm: a width 2-sigma of
+    # 0.25 mm, beyond the 0.2 mm a 4 mm joint at +-10 % volume trusts, joint.perceive.trust_bounds)
+    P = plan.n_poses
+    pj = _run(plan, np.zeros((2, 3)), cov=np.broadcast_to(np.diag([1e-4, 1e-4, 1e-6]), (P, 2, 3, 3)))
     np.testing.assert_allclose(pj.geometry.width_opening, 4.0, atol=1e-12)
     np.testing.assert_allclose(pj.geometry.area, 4.0 * 2.0, atol=1e-9)  # flush, depth 0.5 x 4 mm, vertical legs
     np.testing.assert_allclose(pj.geometry.centre[:, 1:], 0.0, atol=1e-9)

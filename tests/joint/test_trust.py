@@ -90,3 +90,43 @@ def test_a_refinement_that_does_not_converge_is_no_fit_never_ok(root):
     pj = perceive(scene, joint, run.sim.scan, spec=spec, options=PerceptionOptions(association=assoc), profiles=[5])
     assert not pj.ok[5] and not pj.direct[5] and pj.flags[5] & NO_FIT
 
+
+def test_the_trust_bounds_come_from_the_joints_process_tolerances(root):
+    from dataclasses import replace
+
+    from bimadapt import load_model
+    from bimadapt.joint.perceive import DEFAULT_TRUST_POSITION_MM, DEFAULT_TRUST_WIDTH_MM, PerceptionChecks, trust_bounds
+    from bimadapt.model.scene import Bound
+
+    joint = next(iter(load_model(root / "ifc_samples" / "tee_square.ifc").joints.values()))
+    # a 4 mm gap at +-1 mm and +-15 %: half the position tolerance; the width that moves a fill
+    # whose depth follows its width by 15 % of its area: 15 % / 2 x 4 mm
+    assert trust_bounds(joint) == (0.5, 0.3)
+    assert trust_bounds(joint, PerceptionChecks(trust_position_mm=0.1)) == (0.1, 0.3)
+    wide = replace(joint.process, position_mm=Bound(-2.0, 2.0), volume_pct=Bound(-10.0, 10.0))
+    assert trust_bounds(replace(joint, process=wide)) == (1.0, 0.2)
+    none = replace(joint.process, position_mm=Bound(-np.inf, np.inf), volume_pct=Bound(-np.inf, np.inf))
+    assert trust_bounds(replace(joint, process=none)) == (DEFAULT_TRUST_POSITION_MM, DEFAULT_TRUST_WIDTH_MM)
+
+
+def test_a_coarse_scanner_is_trusted_to_what_its_joint_needs_not_to_a_gocators_bounds(root):
+    # the seed's virtual joint (Hokuyo URG-04LX, 25 mm gap, +-2 mm, +-15 %): its fits' 2-sigma is
+    # 0.6-1 mm at the gap centre and 1.3-2 mm in width, so issue 13's Gocator bounds (0.25 / 0.3 mm)
+    # made every profile UNTRUSTED (0 % direct); the joint's own bounds are 1 mm / 1.875 mm
+    from bimadapt.joint.perceive import PerceptionChecks, trust_bounds
+
+    case = next(c for c in bench.cases(root) if c.name == "virtual-joint")
+    scene, joint, spec, run = bench._simulate(case)
+    assert trust_bounds(joint) == (1.0, 1.875)
+    profiles = list(range(2, run.sim.scan.n_profiles, 8))
+    pj = perceive(scene, joint, run.sim.scan, spec=spec, options=PerceptionOptions(), profiles=profiles)
+    m = np.zeros(pj.n_profiles, bool)
+    m[profiles] = True
+    m &= run.truth.valid & pj.ok
+    assert m.sum() >= 8 and pj.direct[m].mean() >= 0.5  # 69 % of all 81 profiles
+    e = bench._errors(pj, run.truth, joint)
+    d = m & pj.direct
+    assert np.all(e["position"][d] < 2.0) and np.all(np.abs(e["width"][d]) < 2.0 * 1.875)
+    gocator = perceive(scene, joint, run.sim.scan, spec=spec, profiles=profiles,
+                       options=PerceptionOptions(checks=PerceptionChecks(trust_position_mm=0.25, trust_width_mm=0.3)))
+    assert not gocator.direct[m].any() and np.all(gocator.doubts[m] & (Doubt.POSITION | Doubt.WIDTH))

@@ -12,7 +12,7 @@ propagated from the fits' covariances, and four flags:
 - UNCERTAIN: the perception uncertainty (2 sigma) exceeds the process tolerances: the robot must
   not fill this profile on this evidence;
 - UNTRUSTED: the fit's own evidence does not support it to the accuracy a trusted profile must have
-  (issue 13's bounds: gap centre 0.25 mm, width 0.3 mm): its 2-sigma beyond them, or points near the
+  (``trust_bounds``: what the joint's process needs): its 2-sigma beyond them, or points near the
   joint that the posed sections leave unexplained. The planner bridges it from its neighbours (or
   splits the joint); it is never a direct estimate. Each such profile carries its typed reasons
   (``Doubt``, ``PerceivedJoint.doubts``);
@@ -66,6 +66,12 @@ UNCERTAIN_DOUBTS = Doubt.PROCESS_POSITION | Doubt.PROCESS_ANGLE
 UNTRUSTED_DOUBTS = Doubt.POSITION | Doubt.WIDTH | Doubt.UNEXPLAINED
 
 
+DEFAULT_TRUST_POSITION_MM, DEFAULT_TRUST_WIDTH_MM = 0.25, 0.3
+"""Issue 13's bounds (Gocator 2350 at 500 mm): no profile delivered as usable and unflagged with a
+gap-centre error over 0.25 mm or a width error over 0.3 mm. The trust bounds where a joint states
+no finite process tolerance; they are what ``trust_bounds`` gives a 4 mm joint at +-1 mm, +-15 %."""
+
+
 @dataclass(frozen=True)
 class PerceptionChecks:
     """Thresholds of the flags that are not tolerances from the model.
@@ -80,11 +86,13 @@ class PerceptionChecks:
     max_rms_sigmas: float = 6.0
     rms_floor_mm: float = 0.05
     min_inlier_share: float = 0.5
-    trust_position_mm: float = 0.25
-    trust_width_mm: float = 0.3
-    """The accuracy a trusted profile must have (issue 13: no profile delivered as usable and
-    unflagged with a gap-centre error over 0.25 mm or a width error over 0.3 mm): ``coverage`` x
-    sigma beyond either makes it UNTRUSTED."""
+    trust_position_mm: float | None = None
+    trust_width_mm: float | None = None
+    """The accuracy a trusted profile must have: ``coverage`` x its fits' sigma beyond either makes
+    it UNTRUSTED. None: what the joint's process needs (``trust_bounds``), and where the joint
+    states no finite tolerance, issue 13's figures (DEFAULT_TRUST_POSITION_MM / _WIDTH_MM)."""
+    trust_position_share: float = 0.5
+    """The share of the process position tolerance a profile's own fit may take (``trust_bounds``)."""
     unexplained_mm: float = 0.15
     unexplained_sigmas: float = 7.0
     unexplained_near_mm: float = 10.0
@@ -168,6 +176,34 @@ class PerceivedJoint:
 
     def flag_names(self, i: int) -> list[str]:
         return [n for f, n in FLAG_NAMES.items() if self.flags[i] & f]
+
+
+def trust_bounds(joint: Joint, checks: PerceptionChecks = PerceptionChecks()) -> tuple[float, float]:
+    """(gap centre mm, width mm): the accuracy (as ``checks.coverage`` x sigma) a profile's own fit
+    must have to be taken directly, from what the joint's process needs (docs/perception.md):
+
+    - gap centre: ``trust_position_share`` (0.5) of the process position tolerance (the
+      ProcessTolerances pset's Position, tool to joint); the rest is the robot's: its
+      repeatability, the sensor pose, the path;
+    - width: the width error that moves the fill's section area by the process volume tolerance
+      (FillVolume, %): the fill's depth follows its width (FillTask DepthToWidthRatio), so its area
+      goes as the width squared, dA / A = 2 dw / w, and dw = volume / 100 x w / 2 at the designed
+      gap width w.
+
+    A 4 mm joint at +-1 mm and +-15 % gets 0.5 mm / 0.3 mm. An explicit ``checks.trust_position_mm``
+    / ``trust_width_mm`` wins; a tolerance that is not finite and positive gives issue 13's figures
+    (DEFAULT_TRUST_POSITION_MM, DEFAULT_TRUST_WIDTH_MM).
+    """
+    pt = getattr(joint, "process", None)
+    pos, width = checks.trust_position_mm, checks.trust_width_mm
+    if pos is None:
+        p = pt.position_mm.half_width if pt is not None else float("nan")
+        pos = checks.trust_position_share * p if np.isfinite(p) and p > 0 else DEFAULT_TRUST_POSITION_MM
+    if width is None:
+        v = pt.volume_pct.half_width if pt is not None else float("nan")
+        w = float(getattr(joint, "gap_width_mm", float("nan")))
+        width = 0.5 * v / 100.0 * w if np.isfinite(v) and v > 0 and np.isfinite(w) and w > 0 else DEFAULT_TRUST_WIDTH_MM
+    return float(pos), float(width)
 
 
 def designed_corners_in_scan_plane(joint: Joint, T_world_sensor) -> np.ndarray:
@@ -345,8 +381,9 @@ def _flags(joint: Joint, checks: PerceptionChecks, sensor_sigma_mm, min_width_mm
         d_pos = cov_ok & (checks.coverage * sig_pos > pos_lim)
         d_ang = cov_ok & (checks.coverage * sig_ang > ang_lim)
         uncertain = d_pos | d_ang
-        t_pos = cov_ok & (checks.coverage * sig_fit_pos > checks.trust_position_mm)
-        t_w = np.isfinite(sig_w) & (checks.coverage * sig_w > checks.trust_width_mm)
+        trust_pos, trust_w = trust_bounds(joint, checks)
+        t_pos = cov_ok & (checks.coverage * sig_fit_pos > trust_pos)
+        t_w = np.isfinite(sig_w) & (checks.coverage * sig_w > trust_w)
         t_unexp = unexplained > checks.max_unexplained
         gw, ad = ct.gap_width_mm, ct.angle_deg
         deviates = (~((gw.lower <= width) & (width <= gw.upper)) | (dev_mm > ct.position_mm.upper)
@@ -379,8 +416,8 @@ def _flags(joint: Joint, checks: PerceptionChecks, sensor_sigma_mm, min_width_mm
                            f"{checks.coverage * sig_ang[i]:.3g} deg beyond +-{pos_lim:g} mm / +-{ang_lim:g} deg")
             if t_pos[i] or t_w[i]:
                 why.append(f"not trusted: 2-sigma {checks.coverage * sig_fit_pos[i]:.3g} mm gap centre / "
-                           f"{checks.coverage * sig_w[i]:.3g} mm width beyond {checks.trust_position_mm:g} / "
-                           f"{checks.trust_width_mm:g} mm")
+                           f"{checks.coverage * sig_w[i]:.3g} mm width beyond {trust_pos:.3g} / "
+                           f"{trust_w:.3g} mm")
             if t_unexp[i]:
                 why.append(f"not trusted: {int(unexplained[i])} points near the joint off the fitted sections")
             if unseen[i]:
