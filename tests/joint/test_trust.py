@@ -31,12 +31,14 @@ def test_a_bevel_face_left_outside_the_gate_is_refitted_and_the_profile_perceive
 
 
 def test_a_width_error_of_0_7_mm_is_flagged_untrusted_with_its_reason_not_delivered_silently(root):
-    # the same profiles with the share alone asking for the refit (the fit of before): B 0.7 mm off
+    # the same profiles with the share alone asking for the refit and no gate jump (RefineOptions.
+    # gate_jump 0: the fit of before): B 0.7 mm off
     # on its top face while its bevel face's returns, outside the refinement's gate, pull on nothing:
     # a 0.02 mm width sigma. Those returns are the evidence: UNTRUSTED, with its reason
     scene, joint, spec, run = _case(root, "butt_bevel")
     profiles = [20, 25, 28]
-    assoc = association_options(PerceptionOptions(), spec, joint).with_(refit_outliers=10 ** 6)
+    assoc = association_options(PerceptionOptions(), spec, joint)
+    assoc = assoc.with_(refit_outliers=10 ** 6, refine=assoc.refine.with_(gate_jump=0.0))
     pj = perceive(scene, joint, run.sim.scan, spec=spec, options=PerceptionOptions(association=assoc),
                   profiles=profiles)
     e = bench._errors(pj, run.truth, joint)
