@@ -109,8 +109,48 @@ def test_the_curved_ends_of_a_coarsely_sampled_wave_are_not_outliers(rng, step):
     assert np.linalg.norm(agg.T_world_gap[:, :3, 3] - truth.T_world_gap[:, :3, 3], axis=1).mean() <= per
 
 
-def test_the_curved_end_of_a_rough_joint_is_shape(rng):
+def test_a_gross_profile_at_the_end_of_a_short_segment_of_quantized_poses_is_flagged():
+    # butt_square / dev seed 1004 (ideal), as it was: a 15-profile segment whose lateral poses step
+    # by the profiler's 0.23 mm point spacing and whose first profile is 10 mm off; GCV's fit
+    # interpolates them all, so only the leave-one-out prediction shows it
+    s = 170.0 + 2.0 * np.arange(15)
+    y = 0.23 * np.floor((s - 170.0) * 0.04 / 0.23 + 0.5) + 0.75
+    y[0] -= 9.5
+    flags, fits = consistency_outliers(s, y[:, None], np.full((15, 1), 0.065))
+    assert np.flatnonzero(flags[:, 0]).tolist() == [0]
+    assert abs(fits[0].values[0] - 0.75) < 0.2
+
+
+def test_the_curved_end_of_a_rough_joint_is_shape_but_a_jump_at_the_end_of_a_smooth_one_is_not(rng):
     s = np.arange(0.0, 100.0 + 1e-9, 10.0)  # a 50 mm wave of 4 mm every 10 mm: every sample is a turn
     wave = 4.0 * np.sin(2 * np.pi * s / 50.0 + 0.7) + rng.normal(0.0, 0.02, len(s))
     flags, _ = consistency_outliers(s, wave[:, None], np.full((len(s), 1), 0.02))
     assert not flags.any()
+    smooth = 0.01 * s + rng.normal(0.0, 0.02, len(s))
+    smooth[-1] += 1.0  # 50 sigma off the joint's trend, which its other samples follow to 1 sigma
+    flags, _ = consistency_outliers(s, smooth[:, None], np.full((len(s), 1), 0.02))
+    assert np.flatnonzero(flags[:, 0]).tolist() == [len(s) - 1]
+
+
+def test_the_end_allowance_grows_with_the_joints_curvature_allowance(rng):
+    # a last profile 0.3 mm (60 sigma) off a straight joint's trend: shape where the tolerances
+    # allow a joint to bend that sharply (a short wave of 0.5 mm at 30 deg), an outlier where
+    # they allow 50 mm at 0.5 deg
+    s = np.arange(0.0, 40.0 + 1e-9, 2.0)
+    y = 0.02 * s + rng.normal(0.0, 0.005, len(s))
+    y[-1] += 0.3
+    sig = np.full((len(s), 1), 0.005)
+    loose = OutlierOptions(position_tolerance_mm=0.5, angle_tolerance_deg=30.0).curvatures()[0]
+    tight = OutlierOptions(position_tolerance_mm=50.0, angle_tolerance_deg=0.5).curvatures()[0]
+    assert not consistency_outliers(s, y[:, None], sig, curvature=loose)[0].any()
+    assert consistency_outliers(s, y[:, None], sig, curvature=tight)[0][-1, 0]
+
+
+def test_stated_sigmas_far_too_small_on_a_series_the_fit_interpolates_flag_nothing(rng):
+    # the realistic left-right specimen's depth poses: stated 0.002 mm, scattered by ~0.03 mm
+    s = np.arange(0.0, 100.0 + 1e-9, 5.0)
+    y = 0.5 * np.sin(s / 15.0) + rng.normal(0.0, 0.03, len(s))
+    sig = np.full((len(s), 1), 0.002)
+    assert not consistency_outliers(s, y[:, None], sig)[0].any()
+    y[8] += 0.6  # 20 times the real scatter
+    assert np.flatnonzero(consistency_outliers(s, y[:, None], sig)[0][:, 0]).tolist() == [8]

@@ -39,6 +39,25 @@ def test_the_spline_matches_a_dense_solve_and_a_brute_force_gcv(rng):
     np.testing.assert_allclose(fit.leverage, np.diag(H), atol=1e-9)
 
 
+def test_the_leave_one_out_predictions_and_their_sigmas_match_refits_without_each_sample(rng):
+    # the outlier rule's question: how far is a sample from what its neighbours predict, given
+    # their stated sigmas; also where the fit nearly interpolates (a tiny lam)
+    s = np.cumsum(rng.uniform(1.5, 2.5, 30))
+    y = np.sin(s / 7.0) + rng.normal(0, 0.05, 30)
+    sig = rng.uniform(0.03, 0.08, 30)
+    tsig = rng.uniform(0.05, 0.1, 30)
+    h = np.median(np.diff(s))
+    D = divided_difference_operator(s / h, 3)
+    for lam in (1e-4, 3.0):
+        fit = penalized_spline(s, y, sig, order=3, lam=lam, test_sigma=tsig)
+        for i in (0, 7, 29):
+            w = 1.0 / sig**2
+            w[i] = 0.0  # sample i left out, its station kept
+            H = np.linalg.solve(np.diag(w) + lam * D.T @ D, np.diag(w))
+            assert fit.loo_error[i] == pytest.approx(y[i] - H[i] @ y, rel=1e-6, abs=1e-9)
+            assert fit.loo_sd[i] == pytest.approx(np.sqrt(tsig[i] ** 2 + np.sum(H[i] ** 2 * tsig**2)), rel=1e-6)
+
+
 def test_a_polynomial_of_degree_two_passes_unchanged():
     s = np.linspace(0, 100, 51)
     y = 0.002 * s**2 - 0.3 * s + 4.0

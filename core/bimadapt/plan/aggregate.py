@@ -208,7 +208,8 @@ def aggregate(profiles: PerceivedProfiles, options: AggregateOptions | None = No
     fits = None
     if o.outliers.method == "consistency":
         flags, fits = consistency_outliers(s, series, sig, ok, o.outliers.n_sigma, sm.order,
-                                           o.outliers.robust_iterations, sm.lam, fit_sigma=own, absolute=sm.absolute)
+                                           o.outliers.robust_iterations, sm.lam, fit_sigma=own, absolute=sm.absolute,
+                                           curvature=o.outliers.curvatures())
         outliers = flags.reshape(P, 2, 3).any(axis=2)
     elif o.outliers.method == "hampel" and o.hampel.enabled:
         floor = sig if o.hampel.use_profile_sigma else None

@@ -3,17 +3,20 @@
 Two rules, one question: is a profile's pose consistent with its neighbours?
 
 - ``consistency_outliers`` (ours, the default): a sample is an outlier when it is inconsistent with
-  its neighbours GIVEN THE STATED UNCERTAINTIES: its studentized residual from the weighted
-  penalized spline of plan/smoothing.py (y_i - f_i) / (sigma_i s sqrt(1 - h_i)) exceeds
-  ``n_sigma``. That residual is the leave-one-out prediction error over its standard deviation
-  (Wahba 1983): the prediction from the neighbours carries the shape's own unpredictability,
-  because GCV chose the smoothing from the data; so a sharp but real wave, which the neighbours
-  follow, is no outlier, and a gross profile, which none of them follows, is. sigma_i is the
-  profile's propagated uncertainty, s = max(1, the residuals' robust scale): the stated
-  uncertainties are trusted unless the data show more scatter than they state (then the test
-  widens by that factor, never narrows). The fit is made robust first (iteratively reweighted with
-  Tukey's bisquare on the studentized residuals, starting from a running median of 5, as Garcia
+  its neighbours GIVEN THE STATED UNCERTAINTIES: its leave-one-out prediction error from the
+  weighted penalized spline of plan/smoothing.py, y_i - f_(-i)(s_i), over that prediction's
+  standard deviation (its own sigma_i and the neighbours' carried through the smoother,
+  SplineFit.loo_sd) exceeds ``n_sigma`` s. The prediction from the neighbours carries the
+  shape's own unpredictability, because GCV chose the smoothing from the data; so a sharp but
+  real wave, which the neighbours follow, is no outlier, and a gross profile, which none of them
+  follows, is. sigma_i is the profile's propagated uncertainty, s = max(1, the inliers' robust
+  scale): the stated uncertainties are trusted unless the data show more scatter than they state
+  (then the test widens by that factor, never narrows). The fit is made robust first
+  (iteratively reweighted with Tukey's bisquare, starting from a running median of 5, as Garcia
   2010 does for smoothing splines), so that two adjacent gross profiles do not mask each other.
+  At the joint's ends, where a fit can always bend to its last samples, a flagged sample is kept
+  when the one-sided prediction from the inner side explains it, with an allowance that grows
+  with the extrapolation distance and the joint's curvature (``_end_runs_predicted``).
 - ``hampel`` / ``hampel_detrended``: the Hampel identifier of the seed (ref 81, seed 4.3.5.2:
   window 7, 3 sigma), the seed's route with the Savitzky-Golay smoothing; it measures each sample
   against its window's median (or a robust local line), so a wave whose curvature the window does
@@ -53,15 +56,21 @@ class OutlierOptions:
     method: 'consistency' (default, ours: inconsistent with the neighbours given the stated
         uncertainties, see the module docstring), 'hampel' (the seed's Hampel identifier, with
         AggregateOptions.hampel), or 'none'.
-    n_sigma: the consistency rule's threshold on the studentized residual; default 4 (our choice:
+    n_sigma: the consistency rule's threshold on the standardized leave-one-out error; default 4 (our choice:
         with 6 pose values per profile and 51 profiles, about 0.02 false flags per joint of normal
         noise).
     robust_iterations: bisquare reweightings before the test (default 3).
+    position_tolerance_mm, angle_tolerance_deg: the joint's construction tolerances (half widths;
+        the planner takes them from the joint, model.scene.ConstructionTolerances; default the
+        samples' 3 mm and 2 deg). They give the end profiles' one-sided prediction its curvature
+        allowance where the data show less (``curvature_allowance``).
     """
 
     method: str = "consistency"
     n_sigma: float = 4.0
     robust_iterations: int = 3
+    position_tolerance_mm: float = 3.0
+    angle_tolerance_deg: float = 2.0
 
     def __post_init__(self):
         if self.method not in OUTLIER_RULES:
@@ -70,6 +79,27 @@ class OutlierOptions:
             raise ValueError(f"outliers.n_sigma: expected > 0, got {self.n_sigma}")
         if self.robust_iterations < 0:
             raise ValueError(f"outliers.robust_iterations: expected >= 0, got {self.robust_iterations}")
+        if not self.position_tolerance_mm > 0:
+            raise ValueError(f"outliers.position_tolerance_mm: expected > 0, got {self.position_tolerance_mm}")
+        if not 0 < self.angle_tolerance_deg < 90:
+            raise ValueError(f"outliers.angle_tolerance_deg: expected 0..90, got {self.angle_tolerance_deg}")
+
+    def curvatures(self) -> np.ndarray:
+        """(6,) the curvature allowance of each pose series (x, z, theta of A, then of B), series
+        units per mm^2 (``curvature_allowance``)."""
+        pos, ang = curvature_allowance(self.position_tolerance_mm, self.angle_tolerance_deg)
+        return np.array([pos, pos, ang] * 2)
+
+
+def curvature_allowance(position_mm: float, angle_deg: float) -> tuple[float, float]:
+    """The curvature a joint within its construction tolerances may show between profiles: that of
+    the sine which just reaches both bounds (amplitude P = ``position_mm``, slope tan A, so radius
+    r = P / tan A along the joint): tan(A)^2 / P (1/mm) for a position series and A / r^2
+    (deg / mm^2) for an angle. The tolerances bound where the joint is and which way it runs, not
+    how sharply it bends; this is the floor of the allowance, the curvature the data show near the
+    joint's end is taken where it is larger (``_end_runs_predicted``)."""
+    ta = np.tan(np.radians(angle_deg))
+    return float(ta * ta / position_mm), float(angle_deg * (ta / position_mm) ** 2)
 
 
 @dataclass(frozen=True)
@@ -113,8 +143,9 @@ class HampelOptions:
 def _runs_the_fit_follows(s, y, sd, fsd, valid, cand, n_sigma, scale, floor, order, lam, min_run=3):
     """``cand`` without its runs of >= ``min_run`` consecutive candidates that are all consistent
     with the fit they take part in (the other candidates left out): a stretch of the joint that the
-    robust start left out, such as the strongly curved end of a coarsely sampled wave. A run at an
-    end of the joint counts whatever its length: beyond it there is nothing to extrapolate from."""
+    robust start left out, such as a strongly curved part of a coarsely sampled wave. A run at an
+    end of the joint is not judged here: a fit can always bend to its last samples
+    (``_end_runs_predicted`` judges those)."""
     out = cand.copy()
     idx = np.flatnonzero(cand)
     if not len(idx):
@@ -122,15 +153,58 @@ def _runs_the_fit_follows(s, y, sd, fsd, valid, cand, n_sigma, scale, floor, ord
     runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
     vi = np.flatnonzero(valid)
     for run in runs:
-        at_end = run[0] == vi[0] or run[-1] == vi[-1]  # nothing beyond it to tell shape from error
-        if len(run) < (1 if at_end else min_run):
+        if run[0] == vi[0] or run[-1] == vi[-1]:  # at an end: the one-sided prediction decides (_end_runs_predicted)
+            continue
+        if len(run) < min_run:
             continue
         use = valid & ~cand
         use[run] = True
-        fit = penalized_spline(s, y, fsd, use, order, lam)
-        u = fit.studentized(y, sd)
-        if np.all(np.abs(u[run]) * sd[run] <= n_sigma * np.maximum(scale * sd[run], floor)):
+        u, e = _loo(penalized_spline(s, y, fsd, use, order, lam, test_sigma=sd))
+        if np.all((np.abs(u[run]) <= n_sigma * scale) | (np.abs(e[run]) <= n_sigma * floor)):
             out[run] = False
+    return out
+
+
+def _end_runs_predicted(s, y, sd, fit, valid, cand, n_sigma, scale, floor, curvature, k=4):
+    """``cand`` (n,) bool where the candidates at an end of the joint are kept only if inconsistent
+    with the one-sided prediction from the inner side.
+
+    Each candidate of an end run, from the innermost out, is predicted by the weighted line through
+    the ``k`` nearest accepted samples on the inner side, pred_i = sum_j a_j y_j (a_j: the line's
+    weights at s_i). Its allowance is the noise's, n_sigma scale sqrt(sd_i^2 + var(pred_i)), plus
+    the bound on a line's miss of a curve whose second derivative stays within kappa,
+    kappa sum_j |a_j| (s_j - s_i)^2 / 2 (Taylor's remainder at each s_j), which grows with the
+    extrapolation distance. kappa is the larger of the joint's allowance ``curvature`` (series
+    units / mm^2, from the construction tolerances) and the largest curvature ``fit`` (the test's
+    fit without the candidates, (n,) values) shows over those k samples: on a coarsely sampled wave
+    the end is as curved as the data next to it say, on a smooth joint a gross end profile is far
+    outside both. A kept candidate joins the inner side for the next one out."""
+    out = cand.copy()
+    vi = np.flatnonzero(valid)
+    if not len(vi) or not cand.any():
+        return out
+    for end in (0, 1):
+        run = []
+        for i in (vi if end == 0 else vi[::-1]):
+            if not cand[i]:
+                break
+            run.append(i)
+        for i in run[::-1]:  # innermost first
+            acc = np.flatnonzero(valid & ~out)
+            side = acc[acc > i][:k] if end == 0 else acc[acc < i][-k:]
+            if len(side) < 3:
+                continue  # too few to predict from: the candidate stays
+            X = np.column_stack([np.ones(len(side)), s[side] - s[i]])
+            Wt = 1.0 / sd[side] ** 2
+            A = np.linalg.inv(X.T @ (X * Wt[:, None]))
+            a = (A @ (X * Wt[:, None]).T)[0]  # (k,) the prediction's weights on y[side]
+            ss, fs = s[side], y[side]
+            d2 = 2.0 * np.abs(np.diff(np.diff(fs) / np.diff(ss)) / (ss[2:] - ss[:-2]))  # f'' between them
+            kappa = max(float(curvature), float(d2.max()))
+            model = 0.5 * kappa * float(np.sum(np.abs(a) * (ss - s[i]) ** 2))
+            miss = abs(y[i] - float(a @ y[side]))
+            if miss <= n_sigma * max(scale * np.sqrt(sd[i] ** 2 + A[0, 0]), floor) + model:
+                out[i] = False
     return out
 
 
@@ -153,6 +227,11 @@ def _one_sided_rescue(s, y, sd, others, cand, n_sigma, scale, floor, k=4):
                 out[i] = False
                 break
     return out
+
+
+def _loo(fit):
+    """(standardized leave-one-out errors, the errors) (n,) each of a fit made with test_sigma."""
+    return fit.loo_error / fit.loo_sd, fit.loo_error
 
 
 def _running_median(y, use, k=5):
@@ -180,7 +259,8 @@ def _bisquare(u):
 
 def consistency_outliers(stations, series, sigma=None, valid=None, n_sigma: float = 4.0, order: int = 3,
                          robust_iterations: int = 3, lam: float | None = None,
-                         floor: float = 1e-4, fit_sigma=None, absolute: float = 0.0) -> tuple[np.ndarray, list[SplineFit]]:
+                         floor: float = 1e-4, fit_sigma=None, absolute: float = 0.0,
+                         curvature=0.0) -> tuple[np.ndarray, list[SplineFit]]:
     """The consistency rule on each column of ``series`` (module docstring).
 
     stations : (n,) mm, increasing; series : (n, k); sigma : (n, k) stated 1-sigma of each value (a
@@ -188,7 +268,9 @@ def consistency_outliers(stations, series, sigma=None, valid=None, n_sigma: floa
     that take part (default all finite). order, lam : the spline's (plan/smoothing.py). floor : the
     least residual (series units) that can be an outlier: rounding on exact data is none.
     fit_sigma : (n, k) the sigmas the spline weighs by (default ``sigma``), with ``absolute`` as in
-    penalized_spline; the test always measures against ``sigma``.
+    penalized_spline; the test always measures against ``sigma``. curvature : scalar or (k,) the
+    curvature allowance of each column at the joint's ends (series units / mm^2,
+    ``curvature_allowance``; 0: only what the data show).
     Returns flags (n, k) bool (False where not valid) and, per column, the SplineFit without the
     flagged samples (its values are the smoothed series, outliers replaced by the fit).
     """
@@ -200,6 +282,7 @@ def consistency_outliers(stations, series, sigma=None, valid=None, n_sigma: floa
     sg = np.zeros((n, k)) if sigma is None else np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, k))
     valid = np.all(np.isfinite(x), axis=1) if valid is None else np.asarray(valid, dtype=bool) & np.all(np.isfinite(x), axis=1)
     fs = sg if fit_sigma is None else np.broadcast_to(np.asarray(fit_sigma, dtype=np.float64), (n, k))
+    kappa = np.broadcast_to(np.asarray(curvature, dtype=np.float64), (k,))
     flags = np.zeros((n, k), bool)
     fits = []
     for c in range(k):
@@ -215,16 +298,16 @@ def consistency_outliers(stations, series, sigma=None, valid=None, n_sigma: floa
         # robust start: residuals against a running median, bisquare weights, then reweighted fits
         # the smaller of the residuals from a running median and from the plain fit: a gross sample is
         # far from both, a strongly curved joint sampled coarsely is far from its running median only
-        plain = penalized_spline(s, y, fsd, valid, order, lam)
-        r0 = np.minimum(np.abs(y - _running_median(y, valid)), np.abs(plain.studentized(y, sd) * sd)) / sd
+        plain, _ = _loo(penalized_spline(s, y, fsd, valid, order, lam, test_sigma=sd))
+        r0 = np.minimum(np.abs(y - _running_median(y, valid)) / sd, np.abs(plain))
         r0[~valid] = 0.0
         mad = MAD_TO_SIGMA * np.median(np.abs(r0[valid]))
         rw = _bisquare(r0 / (BISQUARE_C * mad)) if mad > 0 else np.ones(n)
         suspect = bool(np.any(valid & (rw <= 1e-6)))  # nothing far from its running median: no reweighting
         for _ in range(robust_iterations if suspect else 0):
             use = valid & (rw > 1e-6)
-            fit = penalized_spline(s, y, sd / np.sqrt(np.where(use, rw, 1.0)), use, order, lam)  # robust: GCV alone
-            u = fit.studentized(y, sd)
+            fit = penalized_spline(s, y, sd / np.sqrt(np.where(use, rw, 1.0)), use, order, lam, test_sigma=sd)
+            u, _ = _loo(fit)  # robust: GCV alone
             sc = MAD_TO_SIGMA * np.median(np.abs(u[use]))
             if not sc > 0:
                 break
@@ -232,17 +315,19 @@ def consistency_outliers(stations, series, sigma=None, valid=None, n_sigma: floa
         # the test against the stated uncertainties, on fits without the flagged samples
         out = valid & (rw <= 1e-6) if robust_iterations else np.zeros(n, bool)
         for _ in range(3):
-            fit = penalized_spline(s, y, fsd, valid & ~out, order, lam)  # GCV alone: the data's own shape
-            u = fit.studentized(y, sd)
+            fit = penalized_spline(s, y, fsd, valid & ~out, order, lam, test_sigma=sd)  # GCV alone: the data's own shape
+            u, e = _loo(fit)
             inl = valid & ~out
             scale = MAD_TO_SIGMA * np.median(np.abs(u[inl])) if inl.any() else 1.0
             scale = max(1.0, scale) if stated else max(scale, 1e-12)
-            new = valid & (np.abs(u) * sd > n_sigma * np.maximum(scale * sd, floor))
+            new = valid & (np.abs(u) > n_sigma * scale) & (np.abs(e) > n_sigma * floor)
             if np.array_equal(new, out):
                 break
             out = new
-        if out.any():  # a run of 3 or more that the fit follows once it takes part is shape (a joint's end)
+        if out.any():  # a run of 3 or more that the fit follows once it takes part is shape
             out = _runs_the_fit_follows(s, y, sd, fsd, valid, out, n_sigma, scale, floor, order, lam)
+        if out.any():  # at an end: the one-sided prediction with the curvature the joint may have
+            out = _end_runs_predicted(s, y, sd, fit.values, valid, out, n_sigma, scale, floor, kappa[c])
         if out.any():  # a real bend: the flagged sample lies on one side's trend; a gross one on neither
             out = _one_sided_rescue(s, y, sd, valid & ~out, out, n_sigma, scale, floor)
         flags[:, c] = out

@@ -179,7 +179,8 @@ class Planner(Protocol):
 
     work_type: str
 
-    def plan(self, profiles: PerceivedProfiles, fill: FillSpec, process: ProcessTolerances | None = None) -> FillPlan:
+    def plan(self, profiles: PerceivedProfiles, fill: FillSpec, process: ProcessTolerances | None = None,
+             construction=None) -> FillPlan:
         ...
 
 
@@ -280,14 +281,20 @@ class JointFillingPlanner:
         self.options = options or FillPlanOptions()
         self.calibrations = calibrations
 
-    def plan(self, profiles: PerceivedProfiles, fill: FillSpec, process: ProcessTolerances | None = None) -> FillPlan:
-        """The FillPlan of ``profiles`` with the work plan ``fill`` and the tolerances ``process``."""
+    def plan(self, profiles: PerceivedProfiles, fill: FillSpec, process: ProcessTolerances | None = None,
+             construction=None) -> FillPlan:
+        """The FillPlan of ``profiles`` with the work plan ``fill`` and the tolerances ``process``;
+        ``construction`` (model.scene.ConstructionTolerances, optional) sets the outlier rule's
+        curvature allowance (plan/outliers.py OutlierOptions)."""
         if not isinstance(profiles, PerceivedProfiles):
             raise ValueError("profiles: expected a PerceivedProfiles")
         o = self.options
         P = profiles.n
         fill_profile = FillProfile(fill.profile, fill.depth_to_width)
         agg_opts = replace(o.aggregate, fill=fill_profile)
+        if construction is not None and construction.position_mm.half_width > 0 and construction.angle_deg.half_width > 0:
+            agg_opts = replace(agg_opts, outliers=replace(agg_opts.outliers, position_tolerance_mm=construction.position_mm.half_width,
+                                                          angle_tolerance_deg=construction.angle_deg.half_width))
         pos_tol = o.bridge.position_tol_mm
         ori_tol = o.bridge.orientation_tol_deg
         if pos_tol is None:
@@ -453,7 +460,7 @@ def planner_for(work_type: str, **kwargs) -> Planner:
 
 def plan_joint(profiles: PerceivedProfiles, joint, **kwargs) -> FillPlan:
     """Plan ``joint`` (bimadapt.model.scene.Joint) from ``profiles`` with the planner of its work type."""
-    return planner_for(joint.fill.work_type, **kwargs).plan(profiles, joint.fill, joint.process)
+    return planner_for(joint.fill.work_type, **kwargs).plan(profiles, joint.fill, joint.process, joint.construction)
 
 
 def geodesic_errors_deg(T_a, T_b) -> np.ndarray:

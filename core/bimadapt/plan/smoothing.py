@@ -117,6 +117,13 @@ class SplineFit:
     used : (n,) bool, the samples that took part. lam : chosen smoothing parameter (per block, the
     median). scale : GCV's noise scale s (sigma_i s is sample i's noise; 1 when the stated sigmas
     are right). edf : effective degrees of freedom, tr H.
+    loo_error, loo_sd : (n,) with ``test_sigma`` given to penalized_spline (else None): each used
+    sample's leave-one-out prediction error y_i - f_(-i)(s_i) = (y_i - f_i) / (1 - h_i) and its
+    standard deviation under those sigmas, sqrt(sigma_i^2 + sum_(j != i) (H_ij / (1 - h_i))^2
+    sigma_j^2) (the prediction from the neighbours, H_ij / (1 - h_i) its weights, carries their
+    noise); for the others y_i - f(s_i) and sqrt(sigma_i^2 + var f(s_i)) (the neighbours' var f
+    interpolated). Unlike r_i / (sigma_i sqrt(1 - h_i)), this stays a prediction error where the
+    smoother nearly interpolates (h_i -> 1).
     """
 
     values: np.ndarray
@@ -125,6 +132,8 @@ class SplineFit:
     lam: float
     scale: float
     edf: float
+    loo_error: np.ndarray | None = None
+    loo_sd: np.ndarray | None = None
 
     def studentized(self, y, sigma) -> np.ndarray:
         """(n,) (y - f) / (sigma sqrt(1 - h)) for the used samples, (y - f) / (sigma sqrt(1 + h~)) for
@@ -151,11 +160,11 @@ def divided_difference_operator(stations, order: int) -> np.ndarray:
     return factorial(order) * D * np.sqrt(q)[:, None]
 
 
-def _gcv_fit(s, y, w, order, lam, absolute=0.0):
+def _gcv_fit(s, y, w, order, lam, absolute=0.0, tsig=None):
     """The penalized spline of y (m,) at stations s (m,) (median step 1) with weights w (m,) > 0;
     ``absolute`` > 0: the residuals' scale is at least that share of the weights' noise (the
-    discrepancy bound).
-    Returns (f, h, lam, scale, edf)."""
+    discrepancy bound). tsig : (m,) sigmas of the leave-one-out predictions (SplineFit.loo_sd).
+    Returns (f, h, lam, scale, edf, loo) with loo None or (error, var, var f) each (m,)."""
     m = len(s)
     sw = np.sqrt(w)
     D = divided_difference_operator(s, order)
@@ -184,11 +193,23 @@ def _gcv_fit(s, y, w, order, lam, absolute=0.0):
     edf = float(keep.sum())
     wrss = float(np.sum(w * (y - f) ** 2))
     scale = float(np.sqrt(wrss / max(m - edf, 1e-9))) if m > edf + 1e-6 else 0.0
-    return f, h, lam, scale, edf
+    loo = None
+    if tsig is not None:
+        # G = I - H = W^-1/2 U diag(lam mu / (1 + lam mu)) U^T W^1/2, formed directly: it stays exact
+        # where H nearly interpolates (1 - h_i and the off-diagonal H_ij = -G_ij are then tiny)
+        G = ((U * (lam * mu * keep)) @ U.T) * (sw[None, :] / sw[:, None])
+        gd = np.clip(np.diagonal(G).copy(), 1e-300, None)
+        v = tsig**2
+        off = (G**2) @ v - gd**2 * v  # sum_(j != i) G_ij^2 sigma_j^2
+        err = (G @ y) / gd
+        var = v + off / gd**2
+        var_f = (1.0 - gd) ** 2 * v + off  # var f_i = sum_j H_ij^2 sigma_j^2
+        loo = (err, var, var_f)
+    return f, h, lam, scale, edf, loo
 
 
 def penalized_spline(stations, y, sigma=None, use=None, order: int = 3, lam: float | None = None,
-                     absolute: float = 0.0) -> SplineFit:
+                     absolute: float = 0.0, test_sigma=None) -> SplineFit:
     """The weighted penalized spline of one series, lam by GCV (module docstring).
 
     stations : (n,) mm, increasing; y : (n,) values; sigma : (n,) 1-sigma of each value (its weight is
@@ -198,7 +219,8 @@ def penalized_spline(stations, y, sigma=None, use=None, order: int = 3, lam: flo
     (not only its ratios): lam is raised above GCV's choice where that fits the data closer than
     ``absolute`` times what they state (a discrepancy bound, after Morozov 1966): GCV takes an error
     that is correlated along the joint (a profiler's edge quantization as the joint drifts across
-    its laser points) for shape.
+    its laser points) for shape. test_sigma : (n,) the sigmas under which SplineFit.loo_error /
+    loo_sd (the leave-one-out predictions) are stated (plan/outliers.py); None: not computed.
     Returns a SplineFit.
     """
     s = np.asarray(stations, dtype=np.float64)
@@ -213,36 +235,52 @@ def penalized_spline(stations, y, sigma=None, use=None, order: int = 3, lam: flo
     w = 1.0 / sg**2
     idx = np.flatnonzero(use)
     h_all = np.full(n, np.nan)
+    tsg = None if test_sigma is None else _sigmas(test_sigma, n)
     if len(idx) <= order + 1:  # too few to tell noise from shape: the data as they are
         values = y.copy()
         if 0 < len(idx) < n:
             values[~use] = _interp_cubic(s[idx], y[idx], s[~use]) if len(idx) >= 2 else y[idx[0]]
         h_all[idx] = 1.0
-        return SplineFit(values, h_all, use, 0.0, 0.0, float(len(idx)))
+        loo = (None, None) if tsg is None else (np.zeros(n), np.full(n, np.inf))  # nothing to predict from
+        return SplineFit(values, h_all, use, 0.0, 0.0, float(len(idx)), *loo)
     step = max(float(np.median(np.diff(s[idx]))), TOL.length_mm)
     u = s / step
     fv = np.zeros(len(idx))
     hv = np.zeros(len(idx))
     wsum = np.zeros(len(idx))
+    lv = np.zeros((3, len(idx)))  # leave-one-out error, its variance, var f
     lams, scales, edf = [], [], 0.0
     for a, b in _blocks(len(idx)):
         k = idx[a:b]
-        f, h, lm, sc, e = _gcv_fit(u[k], y[k], w[k], order, lam, absolute if stated else 0.0)
+        f, h, lm, sc, e, loo = _gcv_fit(u[k], y[k], w[k], order, lam, absolute if stated else 0.0,
+                                        None if tsg is None else tsg[k])
         t = _blend(b - a, a > 0, b < len(idx))
         fv[a:b] += t * f
         hv[a:b] += t * h
+        if loo is not None:
+            lv[:, a:b] += t * np.asarray(loo)
         wsum[a:b] += t
         lams.append(lm)
         scales.append(sc)
         edf += e * (b - a) / len(idx)
     fv /= wsum
     hv /= wsum
+    lv /= wsum
     values = np.empty(n)
     values[idx] = fv
     h_all[idx] = hv
     if len(idx) < n:
         values[~use] = _interp_cubic(s[idx], fv, s[~use])
-    return SplineFit(values, h_all, use, float(np.median(lams)), float(np.median(scales)), float(edf))
+    loo_error = loo_sd = None
+    if tsg is not None:
+        loo_error, loo_var = np.empty(n), np.empty(n)
+        loo_error[idx], loo_var[idx] = lv[0], lv[1]
+        if len(idx) < n:  # a prediction: the fit's value there, with its neighbours' var f
+            loo_error[~use] = y[~use] - values[~use]
+            loo_var[~use] = tsg[~use] ** 2 + np.interp(s[~use], s[idx], lv[2])
+        loo_sd = np.sqrt(loo_var)
+    return SplineFit(values, h_all, use, float(np.median(lams)), float(np.median(scales)), float(edf),
+                     loo_error, loo_sd)
 
 
 def _sigmas(sigma, n):
