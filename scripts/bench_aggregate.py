@@ -16,6 +16,16 @@ of profiles each route flags as outliers. Errors are in the robot's frame agains
 truth. The held-out seeds are reported unless ``--dev``; nothing in the aggregation was tuned on
 them.
 
+Like with like (the realistic condition): every profile is measured from a sensor pose that is off
+by the fixed hand-eye error E, common to all profiles (T_true = T_commanded J_i E,
+sense/simulate.py), besides the robot's repeatability J_i, which differs from profile to profile.
+No smoothing along the joint removes E's share, so the per-profile estimates and the aggregation
+carry it alike. ``common_bias`` is its size at the gap centres, |b_i|, mean over the compared
+profiles: b_i is where the joint moved by M_i = T_i E^-1 T_i^-1 (T_i the recorded pose) crosses
+profile i's recorded scan plane, less the true centre c_i there; the
+``_nb`` columns are the gap-centre errors against c_i + b_i, i.e. with that common share removed
+from both (0 on the ideal condition, where E = I). The widths are not moved by a rigid error.
+
     .venv/bin/python scripts/bench_aggregate.py [--condition ideal|realistic] [--dev] [--models butt_square,...]
 """
 
@@ -69,14 +79,28 @@ def run(model: str, seed: int, condition: str) -> dict:
     out["n_ok"] = int((same & np.asarray(plans["default"].ok, dtype=bool)).sum())
     if not same.any():
         for k in ("pos_profile", "width_profile", "bias_profile", "pos_default", "width_default", "pos_savgol",
-                  "width_savgol"):
+                  "width_savgol", "common_bias", "pos_profile_nb", "pos_default_nb", "pos_savgol_nb"):
             out[k] = float("nan")
         return out
+    # the hand-eye error's share, common to every profile (module docstring)
+    T = np.asarray(r.sim.scan.poses, dtype=np.float64)[same]
+    Einv = np.linalg.inv(r.sim.T_hand_eye_error)
+    c = c_true[same]
+    c_h = np.concatenate([c, np.ones((len(c), 1))], axis=1)
+    M = np.einsum("pij,jk,pkl->pil", T, Einv, np.linalg.inv(T))  # what the recorded poses make of a true point
+    d = np.einsum("pij,pj->pi", M, c_h)[:, :3] - c
+    # the profile sees where the moved joint crosses its recorded scan plane (normal: the sensor's y)
+    g = np.einsum("pij,pj->pi", M[:, :3, :3], truth.T_world_gap[same, :3, 2])
+    n_s = T[:, :3, 1]
+    b = d - g * (np.einsum("pi,pi->p", n_s, d) / np.einsum("pi,pi->p", n_s, g))[:, None]
+    out["common_bias"] = float(np.mean(np.linalg.norm(b, axis=1)))
     for key, fp in plans.items():
-        out[f"pos_{key}"] = float(np.mean(np.linalg.norm(fp.T_world_gap[same, :3, 3] - c_true[same], axis=1)))
+        out[f"pos_{key}"] = float(np.mean(np.linalg.norm(fp.T_world_gap[same, :3, 3] - c, axis=1)))
+        out[f"pos_{key}_nb"] = float(np.mean(np.linalg.norm(fp.T_world_gap[same, :3, 3] - c - b, axis=1)))
         out[f"width_{key}"] = float(np.mean(np.abs(fp.width_mm - truth.width_mm)[same]))
     e = pj.geometry.centre[same] - c_true[same]
     out["pos_profile"] = float(np.mean(np.linalg.norm(e, axis=1)))
+    out["pos_profile_nb"] = float(np.mean(np.linalg.norm(e - b, axis=1)))
     out["width_profile"] = float(np.mean(np.abs(pj.geometry.width_opening - truth.width_mm)[same]))
     # the mean error in each profile's true gap frame (lateral, normal, along): a bias along the joint
     local = np.einsum("pij,pi->pj", truth.T_world_gap[same, :3, :3], e)
@@ -93,8 +117,9 @@ def main():
     ap.add_argument("--models", default=",".join(FIELD_MODELS))
     args = ap.parse_args()
     seeds = DEV_SEEDS if args.dev else HELDOUT_SEEDS
-    cols = ("n", "n_ok", "pos_profile", "bias_profile", "pos_default", "pos_savgol", "width_profile",
-            "width_default", "width_savgol", "outliers_default", "outliers_savgol")
+    cols = ("n", "n_ok", "pos_profile", "bias_profile", "pos_default", "pos_savgol", "common_bias", "pos_profile_nb",
+            "pos_default_nb", "pos_savgol_nb", "width_profile", "width_default", "width_savgol", "outliers_default",
+            "outliers_savgol")
     print(f"condition {args.condition}, {'development' if args.dev else 'held-out'} seeds {list(seeds)}; mm; "
           "every column at the same profiles (module docstring)")
     print(f"{'joint':28s} " + " ".join(f"{c:>15s}" for c in cols))
@@ -120,6 +145,9 @@ def main():
              if r["pos_default"] > r["pos_profile"] + tol or r["width_default"] > r["width_profile"] + tol]
     print(f"joints compared: {sum(1 for r in rows if r['n'] > 0)} of {len(rows)}")
     print("joints whose default aggregation is worse than its profiles (position or width):", worse or "none")
+    worse_nb = [f"{r['model']}/{r['seed']}" for r in rows
+                if r["pos_default_nb"] > r["pos_profile_nb"] + tol or r["width_default"] > r["width_profile"] + tol]
+    print("the same, the common hand-eye share removed from both (_nb):", worse_nb or "none")
 
 
 if __name__ == "__main__":
