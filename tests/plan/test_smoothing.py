@@ -174,3 +174,31 @@ def test_the_aggregation_follows_a_real_roll_of_the_workpieces(rng):
     for k in (0, 2):  # the fill-side corners p1, p3
         per = np.linalg.norm(pp.corners_world()[:, k] - c_true[:, k], axis=1).mean()
         assert np.linalg.norm(agg.corners_world[:, k] - c_true[:, k], axis=1).mean() < 0.6 * per
+
+
+def test_a_sensor_pose_error_common_to_both_workpieces_stays_out_of_the_width(rng):
+    # the realistic condition: each profile's sensor pose moves both workpieces together by
+    # 0.05 mm, their own fits scatter by 0.02 mm; the opening widens on a 60 mm wave of 0.1 mm.
+    # Smoothing each workpiece apart gives A and B different lams (A carries a 23 mm wave, B not),
+    # so part of the common error stays in the width; the mean and the difference do not mix it
+    from bimadapt.plan.perceived import PerceivedProfiles
+
+    s = np.arange(0.0, 200.0 + 1e-9, 2.0)
+    P = len(s)
+    true = np.zeros((P, 2, 3))
+    true[:, :, 0] = 0.3 * np.sin(2 * np.pi * s / WAVE_MM)[:, None]
+    true[:, 1, 0] += 0.1 * np.sin(2 * np.pi * s / 60.0)
+    c_true = PerceivedProfiles(sensor_poses(s), DESIGN_XZ, true, stations_mm=s).corners_world()
+    w_true = np.linalg.norm(c_true[:, 2] - c_true[:, 0], axis=1)
+    errs = {True: [], False: []}
+    for _ in range(3):
+        noisy = true.copy()
+        noisy[:, :, :2] += rng.normal(0.0, 0.02, (P, 2, 2)) + rng.normal(0.0, 0.05, (P, 1, 2))
+        pp = PerceivedProfiles(sensor_poses(s), DESIGN_XZ, noisy, sigmas=np.array([0.02, 0.02, 0.0]),
+                               stations_mm=s, sensor_sigmas=np.array([0.05, 0.05]))
+        per = np.abs(np.linalg.norm(pp.corners_world()[:, 2] - pp.corners_world()[:, 0], axis=1) - w_true).mean()
+        for md in (True, False):
+            agg = aggregate(pp, AggregateOptions(smoothing=SmoothingOptions(mean_difference=md)))
+            errs[md].append(np.abs(agg.geometry.width_opening - w_true).mean())
+        assert errs[True][-1] <= per
+    assert np.mean(errs[True]) < np.mean(errs[False])

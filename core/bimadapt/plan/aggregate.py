@@ -218,11 +218,20 @@ def aggregate(profiles: PerceivedProfiles, options: AggregateOptions | None = No
         else:
             flags = hampel(series, o.hampel.window, o.hampel.n_sigma, floor, ok)
         outliers = flags.reshape(P, 2, 3).any(axis=2)
+    if sm.method == "spline" and sm.mean_difference:  # the mean pose and the opening, each by its own noise
+        keep = ok & ~outliers.any(axis=1)
+        so = np.hypot(own[:, :3], own[:, 3:])
+        mean, diff = 0.5 * (series[:, :3] + series[:, 3:]), series[:, 3:] - series[:, :3]
+        fm, fd = (np.column_stack([penalized_spline(s, v[:, j], sd[:, j], keep, sm.order, sm.lam, ab).values
+                                   for j in range(3)]) for v, sd, ab in ((mean, 0.5 * so, sm.absolute_mean), (diff, so, sm.absolute)))
+        paired = (fm - 0.5 * fd, fm + 0.5 * fd)
     for w in range(2):
         keep = ok & ~outliers[:, w]
         cols = range(3 * w, 3 * w + 3)
         c = fill_by_interpolation(s, series[:, 3 * w:3 * w + 3], keep)
-        if sm.method == "spline":  # weighted by each profile's stated sigma; the rule's fits when they match
+        if sm.method == "spline" and sm.mean_difference:
+            f = paired[w]
+        elif sm.method == "spline":  # weighted by each profile's stated sigma; the rule's fits when they match
             f = np.column_stack([
                 fits[j].values if fits is not None and np.array_equal(fits[j].used, keep)
                 else penalized_spline(s, series[:, j], own[:, j], keep, sm.order, sm.lam, sm.absolute).values

@@ -78,6 +78,18 @@ class SmoothingOptions:
         ~2-3x), the bound oversmooths: on the field family's development seeds (ideal, 30 joints)
         0.5 leaves 3 joints worse than their profiles where 1.0 leaves 7 (position 0.0616 against
         0.0624 mm, width 0.1111 against 0.1107 mm).
+    mean_difference: the spline smooths the two workpieces' mean pose and their difference (B - A)
+        instead of each workpiece's (default True). A sensor pose error moves both workpieces of a
+        profile together: it is in the mean, not in the difference (the opening), so each gets
+        its own lam from its own noise; smoothing A and B apart with different lams leaves a share
+        of that common noise in the width (field family, development seeds, realistic: pooled
+        width error 0.0537 -> 0.0484 mm, the worst joint 0.027 mm worse than its profiles ->
+        0.0014). A profile with either pose flagged is left out of both. ``absolute`` then bounds
+        the difference (the opening: its error is the edges' quantization, which GCV alone takes
+        for shape: ideal specimens' width 0.02-0.04 mm against 0.04-0.09 without) and
+        ``absolute_mean`` the mean, default 0 (GCV alone: the mean carries the joint's real
+        wander and dip, which a bound at a stated noise that is too large smooths away; with 1.0
+        the door casings' aggregated centres were up to 0.003 mm worse than their profiles).
     """
 
     method: str = "spline"
@@ -86,6 +98,8 @@ class SmoothingOptions:
     order: int = 3
     lam: float | None = None
     absolute: float = 1.0
+    mean_difference: bool = True
+    absolute_mean: float = 0.0
 
     def __post_init__(self):
         if self.method not in SMOOTHERS:
@@ -100,6 +114,8 @@ class SmoothingOptions:
             raise ValueError(f"smoothing.order: expected 1..4, got {self.order}")
         if not 0.0 <= self.absolute <= 1.0:
             raise ValueError(f"smoothing.absolute: expected 0..1, got {self.absolute}")
+        if not 0.0 <= self.absolute_mean <= 1.0:
+            raise ValueError(f"smoothing.absolute_mean: expected 0..1, got {self.absolute_mean}")
         if self.lam is not None and not self.lam >= 0:
             raise ValueError(f"smoothing.lam: expected >= 0 or None, got {self.lam}")
 
