@@ -86,10 +86,14 @@ class SmoothingOptions:
         width error 0.0537 -> 0.0484 mm, the worst joint 0.027 mm worse than its profiles ->
         0.0014). A profile with either pose flagged is left out of both. ``absolute`` then bounds
         the difference (the opening: its error is the edges' quantization, which GCV alone takes
-        for shape: ideal specimens' width 0.02-0.04 mm against 0.04-0.09 without) and
-        ``absolute_mean`` the mean, default 0 (GCV alone: the mean carries the joint's real
-        wander and dip, which a bound at a stated noise that is too large smooths away; with 1.0
-        the door casings' aggregated centres were up to 0.003 mm worse than their profiles).
+        for shape: on the ideal specimens the aggregated width error is 0.008-0.041 mm with it, up to
+        0.097 without) and
+        ``absolute_mean`` the mean, default 0.5: the mean carries the joint's real wander and dip,
+        which a bound at a stated noise that is too large smooths away (with 1.0 the door
+        casings' aggregated centres were up to 0.003 mm worse than their profiles on the field
+        family's development seeds); GCV alone (0) let the noise of the left-right specimen's
+        last profiles at 5 mm steps (realistic, seed 4) turn the gap frames past the orientation
+        speed limit.
     """
 
     method: str = "spline"
@@ -99,7 +103,7 @@ class SmoothingOptions:
     lam: float | None = None
     absolute: float = 1.0
     mean_difference: bool = True
-    absolute_mean: float = 0.0
+    absolute_mean: float = 0.5
 
     def __post_init__(self):
         if self.method not in SMOOTHERS:
