@@ -34,6 +34,7 @@ from .errors import ScanFileError
 from .decompose.expected import ExpectedView, ExpectedViews  # noqa: F401 (re-exported)
 from .execute.outputs import ADAPT_OUTPUTS, check_output_folder, is_adapt_output, write_outputs  # noqa: F401
 from .geometry.inplane import posed_segments
+from .joint.evidence import in_front_share
 from .joint.perceive import PerceivedJoint, PerceptionChecks, designed_corners_in_scan_plane, perceived_joint
 from .match.methods import METHODS, UNSEEN_EDGE_PRIOR  # noqa: F401
 from .match.methods import Matcher as _Matcher
@@ -104,6 +105,11 @@ def _occlusion_geometry(views, view, joint, spec):
 TRACK_MIN_SCORE_RATIO = 0.8
 """A tracked scene fit (AssociationOptions.scene_track) scoring less per point than this fraction of
 the previous profile's is searched again over the whole window."""
+COVERED_SHARE = 0.5
+COVERED_TOLERANCES = 3.0
+"""A profile with no fit whose returns lie in front of the designed faces by more than
+COVERED_TOLERANCES x the joint's position tolerance (at least 1 mm) for more than COVERED_SHARE of
+them is reported as covered (joint.evidence.in_front_share)."""
 
 
 def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOptions = PerceptionOptions(),
@@ -141,6 +147,10 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     unexplained = np.zeros(P, dtype=np.int64)
     breaks = np.zeros((P, 2))
     seen = np.zeros((P, 2), dtype=np.int64)
+    covered = np.zeros(P, dtype=bool)
+    ct = getattr(joint, "construction", None)
+    tol = ct.position_mm.half_width if ct is not None else float("nan")
+    cover_mm = max(1.0, COVERED_TOLERANCES * tol) if np.isfinite(tol) else 1.0
     corners_ref: dict[int, np.ndarray] = {}
     ids = matcher.ids
     spacing = _spacing(spec, scan)
@@ -207,6 +217,8 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
             covs[i, k] = fit.covariance
             ok[i, k] = bool(fit.ok)
             rms[i, k], inl[i, k], npt[i, k] = fit.rms_mm, fit.inliers, fit.n_points
+        if not ok[i].all():
+            covered[i] = in_front_share(pts, model, cover_mm) > COVERED_SHARE
         secs[i] = time.perf_counter() - t_start
         cpu[i] = time.thread_time() - c_start
         if progress:
@@ -217,7 +229,7 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
                          pose_sigma_mm=options.sensor_pose_sigma_mm, pose_sigma_deg=options.sensor_pose_sigma_deg,
                          min_width_mm=options.resolvable_gap_spacings * _spacing(spec, scan), unexplained=unexplained,
                          section_sigma_mm=options.section_sigma_mm, edge_break_mm=breaks,
-                         edge_break_shares=options.edge_break_shares, corner_points=seen)
+                         edge_break_shares=options.edge_break_shares, corner_points=seen, covered=covered)
     # the joint model's own cost, shared out over the modelled profiles
     share = (time.perf_counter() - t0) / max(1, len(todo))
     tables = sum(int(getattr(m, "nbytes", 0)) for m in prepared.values())

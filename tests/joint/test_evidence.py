@@ -64,3 +64,21 @@ def test_the_compiled_evidence_is_the_numpy_reference_s_on_seeded_profiles():
         assert a[0] == b[0]
         np.testing.assert_array_equal(a[1], b[1])
         np.testing.assert_array_equal(a[2], b[2])
+
+
+def test_returns_in_front_of_the_designed_faces_are_counted_only_beyond_the_margin():
+    from bimadapt.joint.evidence import in_front_share
+
+    model = {"A": [np.array([[-50.0, 500.0], [-2.0, 500.0], [-2.0, 520.0]])],
+             "B": [np.array([[2.0, 520.0], [2.0, 500.0], [50.0, 500.0]])]}
+    x = np.r_[np.linspace(-45, -3, 43), np.linspace(3, 45, 43)]  # over the faces, not the gap
+    board = np.column_stack([x, np.full_like(x, 460.0)])  # a board 40 mm in front of the faces
+    faces = np.column_stack([x, np.full_like(x, 500.3)])  # the faces, 0.3 mm off
+    beyond = np.column_stack([x + 200.0, np.full_like(x, 460.0)])  # above no designed face
+    assert in_front_share(board, model, 3.0) == 1.0
+    assert in_front_share(faces, model, 3.0) == 0.0
+    assert in_front_share(board, model, 45.0) == 0.0
+    assert in_front_share(beyond, model, 3.0) == 0.0
+    assert abs(in_front_share(np.vstack([board, faces]), model, 3.0) - 0.5) < 1e-12
+    gap = np.array([[0.0, 460.0], [1.0, 460.0]])  # over the open gap: no designed face below
+    assert in_front_share(gap, model, 3.0) == 0.0

@@ -58,6 +58,25 @@ def segments_of(model: dict) -> dict:
     return segs
 
 
+def in_front_share(points, model: dict, margin_mm: float) -> float:
+    """Share of a profile's points (n, 2) (x, z mm; z grows away from the sensor) lying nearer to the
+    sensor than every designed face of the expected view's ``model`` at their x by more than
+    ``margin_mm`` (the scene search's depth reach): returns from something between the sensor and
+    the design, a board over the joint, that no fit within the search window explains. Points above
+    no designed face do not count."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    segs = [s for s in segments_of(model).values() if len(s)]
+    if not len(pts) or not segs:
+        return 0.0
+    ax, az, bx, bz = np.vstack(segs).T
+    lo, hi = np.minimum(ax, bx), np.maximum(ax, bx)
+    x = pts[:, :1]
+    span = (x >= lo) & (x <= hi) & (hi - lo > 1e-9)
+    t = (x - ax) / np.where(bx == ax, 1.0, bx - ax)
+    face_z = np.where(span, az + t * (bz - az), np.inf).min(axis=1)
+    return float(np.mean(np.isfinite(face_z) & (pts[:, 1] < face_z - margin_mm)))
+
+
 def _segment_distances(points, segments) -> np.ndarray:
     """(n, m) distance (mm) of each of points (n, 2) to each of segments (m, 4)."""
     a, v = segments[:, :2], segments[:, 2:] - segments[:, :2]

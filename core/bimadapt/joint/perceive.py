@@ -267,7 +267,8 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
                     sensor_sigma_mm: float = 0.02, method: str = "", seconds=None,
                     checks: PerceptionChecks = PerceptionChecks(), pose_sigma_mm: float = 0.0,
                     pose_sigma_deg: float = 0.0, min_width_mm: float = 0.0, section_sigma_mm: float = 0.0,
-                    unexplained=None, edge_break_mm=None, edge_break_shares=(0.0, 0.0), corner_points=None) -> PerceivedJoint:
+                    unexplained=None, edge_break_mm=None, edge_break_shares=(0.0, 0.0), corner_points=None,
+                    covered=None) -> PerceivedJoint:
     """Assemble the perceived joint of P profiles from the per-profile workpiece fits.
 
     poses : (P, 4, 4) T_world_sensor; fits : (P, 2, 3) (x, z, theta) of A and B; covariances :
@@ -285,6 +286,9 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
     edge_break_mm : (P, 2) how far the edge breaks' returns reach from p1 and p3 (joint.evidence).
     corner_points : (P, 2) int, the returns within an edge break's reach of p1 and p3; none at
     both: Doubt.UNSEEN (recorded, no flag).
+    covered : (P,) bool, most returns lie in front of the designed faces beyond the search's depth
+        reach (joint.evidence.in_front_share): the message of a profile with no fit says that
+        something covers the joint.
     edge_break_shares : (common, own): the larger break b of the two gives the fill-side corners a
     systematic 1-sigma along the opening of common x b, shared by both (it moves the gap centre,
     not the width), and own x b each, independent (in quadrature with ``section_sigma_mm``): the
@@ -347,7 +351,8 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
     unseen = np.zeros(P, bool) if seen is None else np.all(seen == 0, axis=1)
     flags, doubts, messages = _flags(joint, checks, sensor_sigma_mm, min_width_mm, ok_fit, rms, inl, npt,
                                      geom.width_opening, np.einsum("pi,pi->p", t, td), sig_lat, sig_dep, sig_ang,
-                                     dev_mm, ang, sig_fit_pos, sig_w, unexp, unseen)
+                                     dev_mm, ang, sig_fit_pos, sig_w, unexp, unseen,
+                                     np.zeros(P, bool) if covered is None else np.asarray(covered, dtype=bool).reshape(P))
     secs = np.zeros(P) if seconds is None else np.asarray(seconds, dtype=np.float64)
     return PerceivedJoint(
         joint_id=joint.id, method=method, stations_mm=stations, poses=poses, fits=fits, covariances=cov,
@@ -360,7 +365,7 @@ def perceived_joint(joint: Joint, poses, fits, covariances, statuses, rms_mm=Non
 
 
 def _flags(joint: Joint, checks: PerceptionChecks, sensor_sigma_mm, min_width_mm, ok_fit, rms, inl, npt, width,
-           t_dot_td, sig_lat, sig_dep, sig_ang, dev_mm, ang, sig_fit_pos, sig_w, unexplained, unseen):
+           t_dot_td, sig_lat, sig_dep, sig_ang, dev_mm, ang, sig_fit_pos, sig_w, unexplained, unseen, covered):
     """(P,) flags, (P,) Doubt masks and P messages of ``perceived_joint``: every test on all profiles
     at once, the message text only where one fails. ok_fit, rms, inl, npt : (P, 2); the others (P,)."""
     P = len(width)
@@ -402,6 +407,8 @@ def _flags(joint: Joint, checks: PerceptionChecks, sensor_sigma_mm, min_width_mm
         why = []
         if not fitted[i]:
             why.append("no fit of " + " and ".join(n for n, okk in zip(("A", "B"), ok_fit[i]) if not okk))
+            if covered[i]:
+                why.append("most returns lie in front of the designed faces: something covers the joint")
         else:
             if poor[i]:
                 worst = np.nanmax(rms[i]) if np.isfinite(rms[i]).any() else float("nan")
