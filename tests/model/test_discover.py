@@ -392,25 +392,17 @@ def test_facets_are_marked_as_by_comparing_every_pair_of_faces(rng):
 def test_corner_stubs_are_found_as_by_comparing_every_pair_of_strips(rng):
     from types import SimpleNamespace
 
-    from bimadapt.model.discover import corner_stubs
+    from bimadapt.model.discover import corner_stubs, stub_of
 
     def naive(strips, tol_mm, angle_tol_deg=1.0):
+        # every ordered pair that shares an element, no index
         import math
 
         out = {}
         cos_tol = math.cos(math.radians(angle_tol_deg))
         for k, (a1, b1, s1) in enumerate(strips):
             for h, (a2, b2, s2) in enumerate(strips):
-                if h == k or not ({a1, b1} & {a2, b2}) or abs(s1.n @ s2.n) < cos_tol:
-                    continue
-                if abs(s1.gap - s2.gap) > tol_mm or abs((s1.centre - s2.centre) @ s2.n) > tol_mm:
-                    continue
-                c = np.array([s1.centre + i * 0.5 * s1.length * s1.along + j * 0.5 * s1.depth * s1.across
-                              for i in (-1, 1) for j in (-1, 1)]) - s2.centre
-                along, across = c @ s2.along, c @ s2.across
-                at_end = (abs(along.min() - 0.5 * s2.length) <= tol_mm) or (abs(along.max() + 0.5 * s2.length) <= tol_mm)
-                inside = across.min() >= -0.5 * s2.depth - tol_mm and across.max() <= 0.5 * s2.depth + tol_mm
-                if at_end and inside and np.ptp(along) < np.ptp(across) and s2.length > np.ptp(along):
+                if h != k and {a1, b1} & {a2, b2} and stub_of(s1, s2, tol_mm, cos_tol):
                     out[k] = h
                     break
         return out

@@ -495,20 +495,26 @@ def corner_stubs(strips, tol_mm: float, angle_tol_deg: float = 1.0) -> dict:
             sharing.setdefault(g, []).append(h)
     for k, (a1, b1, s1) in enumerate(strips):
         for h in sorted(set(sharing.get(a1, ())) | set(sharing.get(b1, ()))):
-            a2, b2, s2 = strips[h]
-            if h == k or abs(s1.n @ s2.n) < cos_tol:
-                continue
-            if abs(s1.gap - s2.gap) > tol_mm or abs((s1.centre - s2.centre) @ s2.n) > tol_mm:
-                continue
-            c = np.array([s1.centre + i * 0.5 * s1.length * s1.along + j * 0.5 * s1.depth * s1.across
-                          for i in (-1, 1) for j in (-1, 1)]) - s2.centre
-            along, across = c @ s2.along, c @ s2.across
-            at_end = (abs(along.min() - 0.5 * s2.length) <= tol_mm) or (abs(along.max() + 0.5 * s2.length) <= tol_mm)
-            inside = across.min() >= -0.5 * s2.depth - tol_mm and across.max() <= 0.5 * s2.depth + tol_mm
-            if at_end and inside and np.ptp(along) < np.ptp(across) and s2.length > np.ptp(along):
+            if h != k and stub_of(s1, strips[h][2], tol_mm, cos_tol):
                 out[k] = h
                 break
     return out
+
+
+def stub_of(s1, s2, tol_mm: float, cos_tol: float) -> bool:
+    """Whether overlap s1 is a corner stub of overlap s2 (corner_stubs' test, the shared element
+    aside): parallel (|n1 . n2| >= cos_tol) in the same gap planes, touching s2's end, within its
+    depth, and shorter along s2's run than deep across it."""
+    if abs(s1.n @ s2.n) < cos_tol:
+        return False
+    if abs(s1.gap - s2.gap) > tol_mm or abs((s1.centre - s2.centre) @ s2.n) > tol_mm:
+        return False
+    c = np.array([s1.centre + i * 0.5 * s1.length * s1.along + j * 0.5 * s1.depth * s1.across
+                  for i in (-1, 1) for j in (-1, 1)]) - s2.centre
+    along, across = c @ s2.along, c @ s2.across
+    at_end = (abs(along.min() - 0.5 * s2.length) <= tol_mm) or (abs(along.max() + 0.5 * s2.length) <= tol_mm)
+    inside = across.min() >= -0.5 * s2.depth - tol_mm and across.max() <= 0.5 * s2.depth + tol_mm
+    return bool(at_end and inside and np.ptp(along) < np.ptp(across) and s2.length > np.ptp(along))
 
 
 def _gap_is_clear(ov: _Overlap, obstacles: _Obstacles, skip, opt: DiscoverOptions) -> float:
