@@ -34,7 +34,7 @@ from .errors import ScanFileError
 from .decompose.expected import ExpectedView, ExpectedViews  # noqa: F401 (re-exported)
 from .execute.outputs import ADAPT_OUTPUTS, check_output_folder, is_adapt_output, write_outputs  # noqa: F401
 from .geometry.inplane import posed_segments
-from .joint.evidence import in_front_share
+from .joint.evidence import EDGE_BREAK_MM, in_front_share, joint_evidence, segments_of
 from .joint.perceive import PerceivedJoint, PerceptionChecks, designed_corners_in_scan_plane, perceived_joint
 from .match.methods import METHODS, UNSEEN_EDGE_PRIOR  # noqa: F401
 from .match.methods import Matcher as _Matcher
@@ -227,7 +227,7 @@ def perceive(scene: Scene, joint: Joint, scan, spec=None, options: PerceptionOpt
     pj = perceived_joint(joint, scan.poses, fits, covs, ok, rms, inl, npt, sensor_sigma_mm=spec.sigma_range_mm,
                          method=method, seconds=secs, checks=options.checks,
                          pose_sigma_mm=options.sensor_pose_sigma_mm, pose_sigma_deg=options.sensor_pose_sigma_deg,
-                         min_width_mm=options.resolvable_gap_spacings * _spacing(spec, scan), unexplained=unexplained,
+                         min_width_mm=options.resolvable_gap_spacings * spacing, unexplained=unexplained,
                          section_sigma_mm=options.section_sigma_mm, edge_break_mm=breaks,
                          edge_break_shares=options.edge_break_shares, corner_points=seen, covered=covered)
     # the joint model's own cost, shared out over the modelled profiles
@@ -256,10 +256,6 @@ def _evidence(model, ids, result, matcher, corners, pts, checks, sigma_mm, spaci
     objects by the scene fit (zeros when a fit is missing). Off a section means beyond
     ``checks.unexplained_mm`` and as many sensor sigmas; a corner is seen with a return within an edge
     break's reach or two point spacings, whichever is larger."""
-    from .joint.evidence import EDGE_BREAK_MM, joint_evidence
-
-    from .joint.evidence import segments_of
-
     fits = [result.get(w) for w in ids]
     if not all(f is not None and f.ok for f in fits):
         return 0, np.zeros(2), np.zeros(2, np.int64)
