@@ -33,12 +33,7 @@ import numpy as np
 
 from ..match._jit import njit
 from ..match.brackets import EDGE_BREAK_MM
-
-
-def _segments(polylines) -> np.ndarray:
-    """(m, 4) segments (ax, az, bx, bz) of a list of (k, 2) polylines."""
-    segs = [np.hstack([p[:-1], p[1:]]) for p in polylines if len(p) > 1]
-    return np.vstack(segs) if segs else np.zeros((0, 4))
+from ..match.types import model_segments
 
 
 _SEGMENTS: dict = {}
@@ -53,7 +48,7 @@ def segments_of(model: dict) -> dict:
         return hit[1]
     if len(_SEGMENTS) > 256:
         _SEGMENTS.clear()
-    segs = {o: _segments([np.asarray(p, dtype=np.float64) for p in lines]) for o, lines in model.items()}
+    segs = {o: model_segments([np.asarray(p, dtype=np.float64) for p in lines]) for o, lines in model.items()}
     _SEGMENTS[key] = (model, segs)
     return segs
 
@@ -111,7 +106,7 @@ def joint_evidence(points, posed_lines, corners, off_mm: float = 0.15, near_mm: 
     if segments is not None:
         segs = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
     else:
-        segs = np.vstack([_segments(lines) for lines in posed_lines]) if posed_lines else np.zeros((0, 4))
+        segs = np.vstack([model_segments(lines) for lines in posed_lines]) if posed_lines else np.zeros((0, 4))
     seen_mm = break_mm if seen_mm is None else seen_mm
     if use_numba:
         count, breaks, seen = _evidence_kernel(np.ascontiguousarray(p), np.ascontiguousarray(c),
